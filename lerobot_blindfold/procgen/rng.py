@@ -76,6 +76,10 @@ class SeedStream:
         else:
             self.lo, self.hi = 0, 2**31 - 1
 
+    def reseed(self, seed: int) -> None:
+        """Restart the stream as if its generator had been seeded with ``seed``."""
+        self._bitgen = mt19937(seed)
+
     def next(self) -> int:
         return self.lo + int(self._bitgen.random_raw()) % (self.hi - self.lo)
 

@@ -1,0 +1,5 @@
+"""Every LeRobot env config the package defines; importing this module registers them."""
+
+from lerobot_blindfold.envs.procgen_configs import BlindfoldHeistEnv, BlindfoldMazeEnv
+
+__all__ = ["BlindfoldHeistEnv", "BlindfoldMazeEnv"]

@@ -1,0 +1,91 @@
+"""``--expert.type=informed|blindfolded|human|random``: which demonstrator drives the env."""
+
+from __future__ import annotations
+
+import abc
+import importlib
+from dataclasses import dataclass
+
+import draccus
+
+from .base import Expert, RandomExpert
+
+# (expert type, game) -> "module:Class"; imported on use so the games' experts load only when needed.
+SCRIPTED: dict[tuple[str, str], str] = {
+    ("informed", "maze"): "lerobot_blindfold.experts.maze:InformedMazeExpert",
+    ("blindfolded", "maze"): "lerobot_blindfold.experts.maze:BlindfoldedMazeExpert",
+    ("informed", "heist"): "lerobot_blindfold.experts.heist:InformedHeistExpert",
+    ("blindfolded", "heist"): "lerobot_blindfold.experts.heist:BlindfoldedHeistExpert",
+    ("informed", "peg"): "lerobot_blindfold.peg.experts:InformedPegExpert",
+    ("blindfolded", "peg"): "lerobot_blindfold.peg.experts:BlindfoldedPegExpert",
+}
+GAME_MOVES = {"maze": (1, 3, 5, 7), "heist": (0, 1, 2, 3, 5, 6, 7, 8)}
+
+
+def _load(path: str) -> type:
+    module, name = path.split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+@dataclass
+class ExpertConfig(draccus.ChoiceRegistry, abc.ABC):
+    @property
+    def type(self) -> str:
+        return self.get_choice_name(self.__class__)
+
+    @abc.abstractmethod
+    def build(self, game: str) -> Expert:
+        """The expert for ``game`` ("maze", "heist", "peg")."""
+
+
+def _scripted(kind: str, game: str) -> Expert:
+    key = (kind, game)
+    if key not in SCRIPTED:
+        games = sorted(g for k, g in SCRIPTED if k == kind)
+        raise ValueError(f"no {kind} scripted expert for {game!r}; available for: {games}")
+    return _load(SCRIPTED[key])()
+
+
+@ExpertConfig.register_subclass("informed")
+@dataclass
+class InformedExpertConfig(ExpertConfig):
+    """A scripted expert that reads the whole level state (shortest paths, the hole's yaw)."""
+
+    def build(self, game: str) -> Expert:
+        return _scripted("informed", game)
+
+
+@ExpertConfig.register_subclass("blindfolded")
+@dataclass
+class BlindfoldedExpertConfig(ExpertConfig):
+    """A scripted expert that sees only the blindfolded view (and remembers it) and has to explore."""
+
+    def build(self, game: str) -> Expert:
+        return _scripted("blindfolded", game)
+
+
+@ExpertConfig.register_subclass("human")
+@dataclass
+class HumanExpertConfig(ExpertConfig):
+    """A person at the keyboard (or gamepad), shown the blindfolded view in a pygame window."""
+
+    window_size: int = 512
+    """Side of the window in pixels."""
+
+    def build(self, game: str) -> Expert:
+        if game == "peg":
+            return _load("lerobot_blindfold.peg.teleop:PegKeyboardExpert")()
+        from .human import HumanGameExpert
+
+        return HumanGameExpert(game=game, window_size=self.window_size)
+
+
+@ExpertConfig.register_subclass("random")
+@dataclass
+class RandomExpertConfig(ExpertConfig):
+    """Uniformly random moves (a baseline)."""
+
+    def build(self, game: str) -> Expert:
+        if game not in GAME_MOVES:
+            raise ValueError(f"random expert supports {sorted(GAME_MOVES)}, not {game!r}")
+        return RandomExpert(GAME_MOVES[game])

@@ -1,0 +1,138 @@
+"""Crash-safe recording: finished episodes go to a journal first, then into the LeRobotDataset in batches.
+
+LeRobot's writer keeps parquet files open (no footer until ``finalize()``) and buffers episode metadata, so a
+killed process leaves a dataset that cannot be loaded (huggingface/lerobot#2495). Here every finished
+episode is written atomically to ``<root>/.journal/`` (npz + rename) before anything else; a batch of them
+is then appended to the dataset between a snapshot of its consistent state and ``finalize()``. A crash
+inside that window is undone on the next start by restoring the snapshot, and the journal is replayed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+JOURNAL_DIR = ".journal"
+SNAPSHOT_DIR = ".snapshot"
+SNAPSHOT_META = ("info.json", "stats.json", "tasks.parquet", "blindfold.json")
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    _atomic_write_bytes(path, json.dumps(obj, indent=1, sort_keys=True).encode())
+
+
+class Journal:
+    """Finished-but-not-yet-in-the-dataset episodes (and failed attempts, so a resume skips them)."""
+
+    def __init__(self, root: Path) -> None:
+        self.dir = root / JOURNAL_DIR
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.failed_log = self.dir / "discarded.jsonl"
+
+    def add(self, name: str, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        """Store one finished episode under ``name`` (unique per planned episode)."""
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, **arrays, __meta__=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8))
+        _atomic_write_bytes(self.dir / f"{name}.npz", buf.getvalue())
+
+    def discard(self, meta: dict[str, Any]) -> None:
+        """Log an attempt that was not kept (a failed episode with ``keep_failed=false``)."""
+        with open(self.failed_log, "a") as f:
+            f.write(json.dumps(meta) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+    def discarded(self) -> list[dict[str, Any]]:
+        if not self.failed_log.exists():
+            return []
+        lines = self.failed_log.read_text().splitlines()
+        out = []
+        for line in lines:
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:  # a torn last line from a kill mid-write
+                continue
+        return out
+
+    def pending(self) -> list[Path]:
+        return sorted(self.dir.glob("*.npz"))
+
+    @staticmethod
+    def load(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files if k != "__meta__"}
+            meta = json.loads(z["__meta__"].tobytes().decode())
+        return arrays, meta
+
+    def __iter__(self) -> Iterator[tuple[Path, dict[str, np.ndarray], dict[str, Any]]]:
+        for path in self.pending():
+            arrays, meta = self.load(path)
+            yield path, arrays, meta
+
+
+def take_snapshot(root: Path) -> None:
+    """Remember the dataset's consistent state: its meta files and the list of every file under it."""
+    snap = root / SNAPSHOT_DIR
+    if snap.exists():
+        shutil.rmtree(snap)
+    tmp = root / (SNAPSHOT_DIR + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    for name in SNAPSHOT_META:
+        src = root / "meta" / name
+        if src.exists():
+            shutil.copy2(src, tmp / name)
+    files = sorted(str(p.relative_to(root)) for p in _dataset_files(root))
+    (tmp / "files.json").write_text(json.dumps(files))
+    os.replace(tmp, snap)
+
+
+def drop_snapshot(root: Path) -> None:
+    shutil.rmtree(root / SNAPSHOT_DIR, ignore_errors=True)
+
+
+def restore_snapshot(root: Path) -> bool:
+    """Undo a batch append that was interrupted; True if there was one to undo."""
+    snap = root / SNAPSHOT_DIR
+    if not snap.exists():
+        shutil.rmtree(root / (SNAPSHOT_DIR + ".tmp"), ignore_errors=True)
+        return False
+    keep = set(json.loads((snap / "files.json").read_text()))
+    for path in _dataset_files(root):
+        if str(path.relative_to(root)) not in keep:
+            path.unlink()
+    for name in SNAPSHOT_META:
+        saved = snap / name
+        target = root / "meta" / name
+        if saved.exists():
+            shutil.copy2(saved, target)
+        elif target.exists():
+            target.unlink()
+    shutil.rmtree(root / "images", ignore_errors=True)  # LeRobot's staging PNGs of the lost batch
+    drop_snapshot(root)
+    return True
+
+
+def _dataset_files(root: Path) -> Iterator[Path]:
+    for sub in ("data", "meta", "videos"):
+        base = root / sub
+        if base.exists():
+            yield from (p for p in base.rglob("*") if p.is_file())

@@ -1,0 +1,250 @@
+"""``lerobot-blindfold-record``: demonstrations from a chosen expert and blindfold into a LeRobotDataset v3.
+
+    lerobot-blindfold-record --env.type=blindfold_maze --env.train_levels=0:200 \
+        --expert.type=blindfolded --blindfold.type=local_view \
+        --dataset.repo_id=local/maze_bf --dataset.root=data/maze_bf --dataset.episodes_per_level=20
+
+The operator (human or scripted) is shown the blindfolded view; the dataset stores the raw observation, the
+action, reward and done, and the level seed per frame. ``meta/blindfold.json`` holds the env, expert and
+blindfold configs and one row per episode. Episodes end when the env ends them; ``--keep_failed=false`` keeps
+only successes. Finished episodes survive a kill: rerun with ``--resume=true`` and recording continues.
+"""
+
+
+
+import json
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from lerobot.configs import parser
+from lerobot.envs.configs import EnvConfig
+from tqdm import tqdm
+
+import lerobot_blindfold.envs.configs  # noqa: F401  (registers --env.type choices)
+from lerobot_blindfold.blindfolds.config import BlindfoldConfig, NoBlindfoldConfig
+from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+from lerobot_blindfold.experts.config import ExpertConfig, InformedExpertConfig
+
+from .journal import Journal, atomic_write_json, drop_snapshot, restore_snapshot, take_snapshot
+from .sources import EpisodeSpec, Source, make_source
+
+META_FILE = "blindfold.json"
+TASKS = {
+    "maze": "Find the cheese in the maze.",
+    "heist": "Collect the keys in order, open the locks, take the gem.",
+    "peg": "Insert the peg into the hole.",
+}
+
+
+@dataclass
+class RecordDatasetConfig:
+    repo_id: str = "local/blindfold_demos"
+    """Dataset id (any 'owner/name'; nothing is pushed)."""
+    root: str | None = None
+    """Directory of the dataset on local disk (required)."""
+    episodes_per_level: int = 1
+    """Demonstrations per level (per shape for peg). The paper: 20."""
+    video: bool = False
+    """Store frames as (lossy) video instead of lossless PNG images."""
+    flush_every: int = 50
+    """Episodes journaled between two appends to the dataset (each append ends with a finalize)."""
+
+
+@dataclass
+class RecordConfig:
+    env: EnvConfig = field(default_factory=BlindfoldMazeEnv)
+    expert: ExpertConfig = field(default_factory=InformedExpertConfig)
+    blindfold: BlindfoldConfig = field(default_factory=NoBlindfoldConfig)
+    dataset: RecordDatasetConfig = field(default_factory=RecordDatasetConfig)
+    keep_failed: bool = True
+    """Keep episodes that end without success (timeouts); the paper keeps successes only."""
+    resume: bool = False
+    """Continue an existing dataset at --dataset.root (after a crash or to add episodes)."""
+    seed: int = 0
+    """Base seed: each planned episode's expert and noise seeds derive from it and the level."""
+    max_steps: int | None = None
+    """Stop an episode after this many actions (None: the env's own timeout). The authors' GUI: 500."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def __post_init__(self) -> None:
+        if self.dataset.root is None:
+            raise ValueError("--dataset.root is required (the local directory to write the dataset to)")
+        if self.dataset.episodes_per_level < 1:
+            raise ValueError(f"--dataset.episodes_per_level={self.dataset.episodes_per_level} must be >= 1")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ValueError(f"--max_steps={self.max_steps} must be >= 1")
+
+
+def _describe(cfg: RecordConfig, source: Source) -> dict[str, Any]:
+    return {
+        "env": source.describe(),
+        "expert": {"type": cfg.expert.type, **asdict(cfg.expert)},
+        "blindfold": {"type": cfg.blindfold.type, **asdict(cfg.blindfold)},
+        "keep_failed": cfg.keep_failed,
+        "seed": cfg.seed,
+        "max_steps": cfg.max_steps,
+    }
+
+
+class Recorder:
+    """Runs the plan of episodes and keeps the dataset consistent on disk at every moment that matters."""
+
+    def __init__(self, cfg: RecordConfig) -> None:
+        self.cfg = cfg
+        self.root = Path(cfg.dataset.root)
+        self.source = make_source(cfg.env)
+        self.game = self.source.game
+        self.description = _describe(cfg, self.source)
+
+    # -- dataset ------------------------------------------------------------------------------------
+    def _open(self) -> dict[str, Any]:
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        meta_path = self.root / "meta" / META_FILE
+        if self.root.exists():
+            if not self.cfg.resume:
+                raise FileExistsError(
+                    f"{self.root} already exists; pass --resume=true to continue it or choose another --dataset.root"
+                )
+            if restore_snapshot(self.root):
+                logging.warning("rolled back an interrupted append; its episodes are replayed from the journal")
+            if not meta_path.exists():
+                raise FileNotFoundError(f"{self.root} is not a lerobot-blindfold dataset (no meta/{META_FILE})")
+            meta = json.loads(meta_path.read_text())
+            for key in ("env", "expert", "blindfold"):
+                if meta[key] != self.description[key]:
+                    raise ValueError(
+                        f"cannot resume {self.root}: its {key} config {meta[key]} differs from {self.description[key]}"
+                    )
+            return meta
+        ds = LeRobotDataset.create(
+            repo_id=self.cfg.dataset.repo_id,
+            fps=self.source.fps,
+            features=self.source.features(self.cfg.dataset.video),
+            root=self.root,
+            use_videos=self.cfg.dataset.video,
+        )
+        ds.finalize()
+        meta = {**self.description, "format": 1, "episodes": []}
+        atomic_write_json(meta_path, meta)
+        return meta
+
+    def _flush(self, journal: Journal, meta: dict[str, Any]) -> None:
+        """Append every journaled episode to the dataset, then finalize; crash-safe through the snapshot."""
+        pending = journal.pending()
+        if not pending:
+            return
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        take_snapshot(self.root)
+        ds = LeRobotDataset.resume(self.cfg.dataset.repo_id, root=self.root)
+        task = TASKS[self.game]
+        for path in pending:
+            arrays, ep = journal.load(path)
+            length = len(arrays["action"])
+            for t in range(length):
+                ds.add_frame({key: value[t] for key, value in arrays.items()} | {"task": task})
+            ds.save_episode()
+            meta["episodes"].append({**ep, "episode_index": len(meta["episodes"])})
+        ds.finalize()
+        atomic_write_json(self.root / "meta" / META_FILE, meta)
+        drop_snapshot(self.root)  # the dataset now holds the batch: the journal entries can go
+        for path in pending:
+            path.unlink()
+
+    # -- episodes -----------------------------------------------------------------------------------
+    def _episode(self, env: Any, expert: Any, blindfold: Any, spec: EpisodeSpec) -> tuple[dict, dict] | None:
+        obs = self.source.reset(env, spec)
+        expert.reset(spec.seed)
+        blindfold.reset()
+        for step in blindfold.steps:
+            if hasattr(step, "seed"):
+                step.seed = spec.seed  # per-episode noise, reproducible
+                step.reset()
+        frames: list[dict] = []
+        total = 0.0
+        success = False
+        limit = self.cfg.max_steps
+        privileged = env if expert.privileged else None
+        while True:
+            view = blindfold(self.source.view(env, obs, expert.needs_render))
+            action = expert.act(view, privileged)
+            if action is None:
+                return None  # the operator stopped
+            env_action = self.source.to_env_action(action)
+            next_obs, reward, terminated, truncated, info = env.step(env_action)
+            total += float(reward)
+            success = bool(info.get("is_success", terminated))
+            done = terminated or truncated or (limit is not None and len(frames) + 1 >= limit)
+            frames.append(self.source.frame(obs, env_action, float(reward), done, spec))
+            obs = next_obs
+            if done:
+                break
+        arrays = {key: np.stack([f[key] for f in frames]) for key in frames[0]}
+        info = {"task": spec.task, "repeat": spec.repeat, "seed": spec.seed, "name": spec.name,
+                "success": success, "length": len(frames), "return": total}
+        return arrays, info
+
+    def run(self) -> dict[str, Any]:
+        meta = self._open()
+        journal = Journal(self.root)
+        self._flush(journal, meta)  # episodes a killed run had finished
+        done = {ep["name"] for ep in meta["episodes"]} | {d["name"] for d in journal.discarded()}
+        plan = [s for s in self.source.plan(self.cfg.dataset.episodes_per_level, self.cfg.seed) if s.name not in done]
+        env = self.source.make_env()
+        expert = self.cfg.expert.build(self.game)
+        blindfold = self.cfg.blindfold.pipeline(self.game)
+        frames = kept = 0
+        start = time.perf_counter()
+        bar = tqdm(plan, desc=f"record {self.game} ({self.cfg.expert.type}, {self.cfg.blindfold.type})",
+                   unit="ep", disable=not self.cfg.progress)
+        try:
+            since_flush = 0
+            for spec in bar:
+                result = self._episode(env, expert, blindfold, spec)
+                if result is None:
+                    logging.warning("the operator stopped the recording")
+                    break
+                arrays, info = result
+                frames += info["length"]
+                if info["success"] or self.cfg.keep_failed:
+                    journal.add(spec.name, arrays, info)
+                    kept += 1
+                    since_flush += 1
+                else:
+                    journal.discard(info)
+                bar.set_postfix(frames=frames, kept=kept)
+                if since_flush >= self.cfg.dataset.flush_every:
+                    self._flush(journal, meta)
+                    since_flush = 0
+        finally:
+            bar.close()
+            expert.close()
+            env.close()
+        self._flush(journal, meta)
+        elapsed = time.perf_counter() - start
+        return {"episodes": len(meta["episodes"]), "new_frames": frames, "kept": kept, "seconds": elapsed}
+
+
+@parser.wrap()
+def record(cfg: RecordConfig) -> dict[str, Any]:
+    logging.basicConfig(level=logging.INFO)
+    summary = Recorder(cfg).run()
+    print(
+        f"dataset {cfg.dataset.root}: {summary['episodes']} episodes; this run recorded {summary['new_frames']} "
+        f"frames in {summary['seconds']:.1f} s"
+    )
+    return summary
+
+
+def main() -> None:
+    record()
+
+
+if __name__ == "__main__":
+    main()
