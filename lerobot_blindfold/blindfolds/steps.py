@@ -78,6 +78,8 @@ class LocalViewBlindfold(_Blindfold):
         center = tuple(float(v) for v in np.asarray(observation[self.center_key]).reshape(2))
         for key in _image_keys(observation, self.image_keys):
             observation[key] = local_view(observation[key], center, self.radius)
+        # What an operator knows about the view: the lit disc's size (its centre is already there).
+        observation["view_radius"] = np.float64(self.radius)
         return observation
 
     def get_config(self) -> dict[str, Any]:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import abc
 import importlib
+import inspect
 from dataclasses import dataclass
+from typing import Any
 
 import draccus
 
@@ -34,16 +36,19 @@ class ExpertConfig(draccus.ChoiceRegistry, abc.ABC):
         return self.get_choice_name(self.__class__)
 
     @abc.abstractmethod
-    def build(self, game: str) -> Expert:
-        """The expert for ``game`` ("maze", "heist", "peg")."""
+    def build(self, game: str, env_options: dict[str, Any] | None = None) -> Expert:
+        """The expert for ``game`` ("maze", "heist", "peg"); ``env_options`` are the env's kwargs
+        (difficulty, asset style), which an expert may need to recognise what it sees."""
 
 
-def _scripted(kind: str, game: str) -> Expert:
+def _scripted(kind: str, game: str, env_options: dict[str, Any] | None) -> Expert:
     key = (kind, game)
     if key not in SCRIPTED:
         games = sorted(g for k, g in SCRIPTED if k == kind)
         raise ValueError(f"no {kind} scripted expert for {game!r}; available for: {games}")
-    return _load(SCRIPTED[key])()
+    cls = _load(SCRIPTED[key])
+    accepted = inspect.signature(cls).parameters
+    return cls(**{k: v for k, v in (env_options or {}).items() if k in accepted})
 
 
 @ExpertConfig.register_subclass("informed")
@@ -51,8 +56,8 @@ def _scripted(kind: str, game: str) -> Expert:
 class InformedExpertConfig(ExpertConfig):
     """A scripted expert that reads the whole level state (shortest paths, the hole's yaw)."""
 
-    def build(self, game: str) -> Expert:
-        return _scripted("informed", game)
+    def build(self, game: str, env_options: dict[str, Any] | None = None) -> Expert:
+        return _scripted("informed", game, env_options)
 
 
 @ExpertConfig.register_subclass("blindfolded")
@@ -60,8 +65,8 @@ class InformedExpertConfig(ExpertConfig):
 class BlindfoldedExpertConfig(ExpertConfig):
     """A scripted expert that sees only the blindfolded view (and remembers it) and has to explore."""
 
-    def build(self, game: str) -> Expert:
-        return _scripted("blindfolded", game)
+    def build(self, game: str, env_options: dict[str, Any] | None = None) -> Expert:
+        return _scripted("blindfolded", game, env_options)
 
 
 @ExpertConfig.register_subclass("human")
@@ -72,7 +77,7 @@ class HumanExpertConfig(ExpertConfig):
     window_size: int = 512
     """Side of the window in pixels."""
 
-    def build(self, game: str) -> Expert:
+    def build(self, game: str, env_options: dict[str, Any] | None = None) -> Expert:
         if game == "peg":
             return _load("lerobot_blindfold.peg.teleop:PegKeyboardExpert")()
         from .human import HumanGameExpert
@@ -85,7 +90,7 @@ class HumanExpertConfig(ExpertConfig):
 class RandomExpertConfig(ExpertConfig):
     """Uniformly random moves (a baseline)."""
 
-    def build(self, game: str) -> Expert:
+    def build(self, game: str, env_options: dict[str, Any] | None = None) -> Expert:
         if game not in GAME_MOVES:
             raise ValueError(f"random expert supports {sorted(GAME_MOVES)}, not {game!r}")
         return RandomExpert(GAME_MOVES[game])

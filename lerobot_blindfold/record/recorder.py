@@ -197,7 +197,7 @@ class Recorder:
         done = {ep["name"] for ep in meta["episodes"]} | {d["name"] for d in journal.discarded()}
         plan = [s for s in self.source.plan(self.cfg.dataset.episodes_per_level, self.cfg.seed) if s.name not in done]
         env = self.source.make_env()
-        expert = self.cfg.expert.build(self.game)
+        expert = self.cfg.expert.build(self.game, self.cfg.env.gym_kwargs)
         blindfold = self.cfg.blindfold.pipeline(self.game)
         frames = kept = 0
         start = time.perf_counter()
