@@ -161,10 +161,14 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         seed_to_level: str = "stream",
         render_mode: str | None = None,
         task: str | None = None,
+        max_episode_steps: int | None = None,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r} is not valid; choose one of [None, 'rgb_array']")
         self.core_cls = _core(self.game)
+        timeout = self.core_cls.timeout
+        if max_episode_steps is not None and not 1 <= max_episode_steps <= timeout:
+            raise ValueError(f"max_episode_steps={max_episode_steps!r} must be in [1, {timeout}] (Procgen's timeout)")
         self.ep = _Episodes(
             self.core_cls, num_envs, num_levels, start_level, distribution_mode, rand_seed,
             use_backgrounds, use_monochrome_assets, action_set, seed_to_level,
@@ -173,7 +177,7 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         self.num_envs = num_envs
         self.render_mode = render_mode
         self.task_description = task or f"procgen {self.core_cls.name}: reach the goal"
-        self._max_episode_steps = self.core_cls.timeout
+        self._max_episode_steps = max_episode_steps or timeout
         self.single_observation_space = spaces.Dict(
             {"pixels": spaces.Box(0, 255, (64, 64, 3), dtype=np.uint8)}
         )
@@ -205,7 +209,7 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
         reward, goal = self.core.step(self.ep.decode(actions))
-        truncated = ~goal & (self.core.cur_time >= self.core_cls.timeout)
+        truncated = ~goal & (self.core.cur_time >= self._max_episode_steps)
         done = goal | truncated
         self.ep.prev_level_seed[:] = self.core.level_seed
         self.ep.prev_level_complete[:] = goal
