@@ -234,6 +234,9 @@ class Recorder:
 @parser.wrap()
 def record(cfg: RecordConfig) -> dict[str, Any]:
     logging.basicConfig(level=logging.INFO)
+    import datasets
+
+    datasets.disable_progress_bars()  # one bar per appended episode otherwise; ours shows the progress
     summary = Recorder(cfg).run()
     print(
         f"dataset {cfg.dataset.root}: {summary['episodes']} episodes; this run recorded {summary['new_frames']} "
