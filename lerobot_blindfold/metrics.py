@@ -1,0 +1,110 @@
+"""``lerobot-blindfold-metrics``: the paper's exploration table for recorded game datasets.
+
+Per dataset (one expert each): mean +- std of steps per episode, map coverage (distinct visited accessible
+cells / all accessible cells of the level) and state-visitation entropy (bits) of the visited-cell
+distribution. The agent's cells are recovered by replaying each episode's actions on its level, which the
+envs make exact (same level seed, same actions, same states).
+
+    lerobot-blindfold-metrics data/maze_informed data/maze_blindfolded
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv, MazeEnv
+
+
+def visitation(cells: list[tuple[int, int]], accessible: int) -> dict[str, float]:
+    """Coverage and entropy (bits) of one episode's visited cells."""
+    counts = np.array(list(Counter(cells).values()), dtype=np.float64)
+    p = counts / counts.sum()
+    return {"coverage": len(counts) / accessible, "entropy": float(-(p * np.log2(p)).sum())}
+
+
+def replay_cells(env: MazeEnv | HeistEnv, level: int, actions: np.ndarray) -> tuple[list, int]:
+    """The agent's cell at every state of an episode (start included) and the level's accessible cells."""
+    env.reset(options={"level_seed": int(level)})
+    accessible = int((~env.walls()).sum())
+    cells = [env.agent_cell()]
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(int(a))
+        cells.append(env.agent_cell())
+        if terminated or truncated:
+            break
+    return cells, accessible
+
+
+def dataset_metrics(root: Path) -> dict[str, Any]:
+    """Metrics of every episode of a lerobot-blindfold game dataset, and their summary."""
+    import pyarrow.parquet as pq
+
+    meta = json.loads((root / "meta" / "blindfold.json").read_text())
+    env_meta = meta["env"]
+    game = env_meta["game"]
+    if game not in ("maze", "heist"):
+        raise ValueError(f"{root} holds a {game!r} dataset; exploration metrics here are for maze and heist")
+    env_cls = MazeEnv if game == "maze" else HeistEnv
+    env = env_cls(distribution_mode=env_meta["distribution_mode"], use_backgrounds=env_meta["use_backgrounds"])
+    table = pq.read_table(sorted((root / "data").rglob("*.parquet")),
+                          columns=["episode_index", "action", "level_seed"]).to_pandas()
+    rows = []
+    for ep, frame in table.groupby("episode_index", sort=True):
+        actions = frame["action"].to_numpy()
+        if env_meta.get("action_set") == "reduced":
+            actions = np.asarray(REDUCED_ACTIONS[game])[actions]
+        cells, accessible = replay_cells(env, int(frame["level_seed"].iloc[0]), actions)
+        rows.append({"episode_index": int(ep), "steps": len(actions), **visitation(cells, accessible)})
+    summary = {
+        key: (float(np.mean([r[key] for r in rows])), float(np.std([r[key] for r in rows])))
+        for key in ("steps", "coverage", "entropy")
+    }
+    return {
+        "root": str(root),
+        "expert": meta["expert"]["type"],
+        "blindfold": meta["blindfold"]["type"],
+        "episodes": len(rows),
+        "success": float(np.mean([ep["success"] for ep in meta["episodes"]])) if meta["episodes"] else float("nan"),
+        "summary": summary,
+        "per_episode": rows,
+    }
+
+
+def markdown_table(results: list[dict[str, Any]]) -> str:
+    lines = [
+        "| dataset | expert | blindfold | episodes | success | steps | coverage | entropy (bits) |",
+        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in results:
+        s = r["summary"]
+        lines.append(
+            f"| {Path(r['root']).name} | {r['expert']} | {r['blindfold']} | {r['episodes']} | {r['success']:.0%} | "
+            f"{s['steps'][0]:.1f} ± {s['steps'][1]:.1f} | {s['coverage'][0]:.3f} ± {s['coverage'][1]:.3f} | "
+            f"{s['entropy'][0]:.2f} ± {s['entropy'][1]:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("roots", nargs="+", type=Path, help="dataset directories written by lerobot-blindfold-record")
+    ap.add_argument("--json", type=Path, default=None, help="also write the results (with per-episode rows) here")
+    args = ap.parse_args(argv)
+    for root in args.roots:
+        if not (root / "meta" / "blindfold.json").is_file():
+            raise SystemExit(f"error: {root} is not a lerobot-blindfold dataset (no meta/blindfold.json)")
+    results = [dataset_metrics(root) for root in args.roots]
+    print(markdown_table(results))
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,41 @@
+"""Exploration metrics from recorded datasets (steps, coverage, state-visitation entropy)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoBlindfoldConfig
+from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
+from lerobot_blindfold.metrics import main, visitation
+from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
+
+
+def test_visitation_formulas() -> None:
+    assert visitation([(0, 0), (0, 1), (0, 2), (0, 3)], 8) == {"coverage": 0.5, "entropy": 2.0}
+    m = visitation([(0, 0), (0, 0), (0, 0), (1, 0)], 4)
+    assert m["coverage"] == 0.5 and np.isclose(m["entropy"], -(0.75 * np.log2(0.75) + 0.25 * np.log2(0.25)))
+
+
+def test_metrics_table_from_recorded_datasets(tmp_path, capsys) -> None:
+    roots = []
+    for name, expert, blindfold in (
+        ("informed", InformedExpertConfig(), NoBlindfoldConfig()),
+        ("blindfolded", BlindfoldedExpertConfig(), LocalViewConfig()),
+    ):
+        root = tmp_path / name
+        Recorder(RecordConfig(
+            env=BlindfoldMazeEnv(train_levels="0:15"), expert=expert, blindfold=blindfold,
+            dataset=RecordDatasetConfig(root=str(root)), progress=False,
+        )).run()
+        roots.append(root)
+    informed, blind = main([str(r) for r in roots] + ["--json", str(tmp_path / "m.json")])
+    out = capsys.readouterr().out
+    assert "| informed | none |" in out and "| blindfolded | local_view |" in out
+    # A shortest path in a perfect maze visits each cell once: entropy = log2(#cells), coverage = #cells / open.
+    for row in informed["per_episode"]:
+        assert np.isclose(row["entropy"], np.log2(row["steps"] + 1))
+    assert blind["summary"]["steps"][0] > informed["summary"]["steps"][0]
+    assert blind["summary"]["coverage"][0] > informed["summary"]["coverage"][0]
+    assert all(0 < r["coverage"] <= 1 for r in blind["per_episode"])
+    assert informed["success"] == blind["success"] == 1.0
