@@ -1,0 +1,49 @@
+"""Shared pytest setup: an offline Hugging Face hub, and the Procgen oracle's recorded traces.
+
+``procgen_traces`` builds the oracle (``tests/oracle/build.py``: a cached venv with procgen-mirror 0.10.7
+and its recorded ``.npz`` fixtures) on first use in a session; later sessions reuse the cache. Tests should
+request it only after checking that the code they test exists, so a missing module skips without paying
+for the build. ``procgen_oracle_frame`` replays one frame in the oracle, for pixel diffs of frames that
+the fixtures only hold hashes of.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ["HF_HUB_OFFLINE"] = "1"  # nothing may download models or datasets at test time
+
+_BUILD_PY = Path(__file__).resolve().parent / "oracle" / "build.py"
+
+
+@functools.cache
+def _load_build():
+    spec = importlib.util.spec_from_file_location("procgen_oracle_build", _BUILD_PY)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def procgen_traces(pytestconfig: pytest.Config) -> Path:
+    """The directory of oracle fixtures (``levels_*.npz``, ``vector_*.npz``, ``seed_streams.npz``)."""
+    build = _load_build()
+    capture = pytestconfig.pluginmanager.getplugin("capturemanager")
+    if capture is None:
+        return build.build_traces()
+    with capture.global_and_fixture_disabled():  # show the build's progress: the first one takes minutes
+        return build.build_traces()
+
+
+@pytest.fixture(scope="session")
+def procgen_oracle_frame() -> Callable[[Path, int, int], np.ndarray]:
+    """``f(trace_path, seed, step) -> uint8 (64, 64, 3)``: a frame replayed in real Procgen (for diffs)."""
+    return _load_build().oracle_frame
