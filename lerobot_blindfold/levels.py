@@ -2,9 +2,36 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 MAX_LEVEL = 2**31 - 1  # Procgen's level seeds live in [0, 2^31 - 1)
+
+_YAML_INT = "tag:yaml.org,2002:int"
+# YAML 1.1's int pattern without its base-60 branch ("10:20" would otherwise be read as 620).
+_INT_NO_SEXAGESIMAL = re.compile(
+    r"^(?:[-+]?0b[0-1_]+|[-+]?0[0-7_]+|[-+]?(?:0|[1-9][0-9_]*)|[-+]?0x[0-9a-fA-F_]+)$"
+)
+
+
+def keep_level_ranges_literal() -> None:
+    """Make LeRobot's CLI (draccus, which reads every value as YAML) keep ``--env.train_levels=10:20`` a string.
+
+    YAML 1.1 resolves ``a:b`` with ``b < 60`` as a base-60 integer; no LeRobot option is written that way, so
+    dropping that branch of the int resolver only stops level ranges from being silently rewritten.
+    """
+    try:
+        from draccus.parsers import yaml_loader
+    except ImportError:
+        return
+    for loader in (yaml_loader.SafeLoaderWithInclusion, yaml_loader.FullLoaderWithInclusion):
+        resolvers = {}
+        for first, entries in loader.yaml_implicit_resolvers.items():
+            kept = [(tag, rx) for tag, rx in entries if tag != _YAML_INT]
+            if len(kept) != len(entries):
+                kept.append((_YAML_INT, _INT_NO_SEXAGESIMAL))
+            resolvers[first] = kept
+        loader.yaml_implicit_resolvers = resolvers
 
 
 @dataclass(frozen=True)
@@ -16,11 +43,13 @@ class LevelRange:
 
     @classmethod
     def parse(cls, text: str) -> LevelRange:
-        """``"lo:hi"`` (hi exclusive), ``"lo:"`` (up to Procgen's maximum) or a single level ``"lo"``."""
+        """``"lo:hi"`` (hi exclusive) or ``"lo:"`` (up to Procgen's maximum)."""
         lo_s, sep, hi_s = str(text).partition(":")
+        if not sep:
+            raise ValueError(f"level range {text!r} has no ':'; write 'lo:hi' (hi exclusive) or 'lo:'")
         try:
             lo = int(lo_s)
-            hi = (int(hi_s) if hi_s.strip() else MAX_LEVEL) if sep else lo + 1
+            hi = int(hi_s) if hi_s.strip() else MAX_LEVEL
         except ValueError:
             raise ValueError(f"level range {text!r} is not valid; write 'lo:hi', 'lo:' or 'lo' with integers") from None
         if lo < 0 or hi <= lo or hi > MAX_LEVEL:
@@ -54,3 +83,6 @@ def check_disjoint(train: LevelRange, unseen: LevelRange) -> None:
             f"train levels {train} and unseen levels {unseen} overlap; choose disjoint ranges "
             f"(e.g. train 0:200, unseen 250:)"
         )
+
+
+keep_level_ranges_literal()

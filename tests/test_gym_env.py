@@ -176,3 +176,19 @@ def test_heist_reduced_actions_and_timeout() -> None:
     assert env.action_space.n == 8
     obs, info = env.reset(options={"level_seed": 3})
     assert obs["pixels"].shape == (64, 64, 3) and info["level_seed"] == 3
+
+
+def test_level_ranges_survive_lerobots_yaml_cli() -> None:
+    """draccus reads CLI values as YAML, where 10:20 would be the base-60 integer 620."""
+    import draccus
+
+    from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+    from lerobot_blindfold.levels import LevelRange
+
+    cfg = draccus.parse(BlindfoldMazeEnv, args=["--train_levels=10:20", "--unseen_levels=30:59"])
+    assert (cfg.train_levels, cfg.unseen_levels) == ("10:20", "30:59")
+    assert len(cfg.train_range) == 10 and 58 in cfg.unseen_range
+    with pytest.raises(ValueError, match="no ':'"):
+        LevelRange.parse("620")
+    with pytest.raises(ValueError, match="train levels 10:20 and unseen levels 15:40 overlap"):
+        BlindfoldMazeEnv(train_levels="10:20", unseen_levels="15:40")

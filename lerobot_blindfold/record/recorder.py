@@ -161,6 +161,8 @@ class Recorder:
     def _episode(self, env: Any, expert: Any, blindfold: Any, spec: EpisodeSpec) -> tuple[dict, dict] | None:
         obs = self.source.reset(env, spec)
         expert.reset(spec.seed)
+        if hasattr(expert, "set_status"):  # the human's window shows where they are
+            expert.set_status(f"level {spec.task}  repeat {spec.repeat}")
         blindfold.reset()
         for step in blindfold.steps:
             if hasattr(step, "seed"):
