@@ -325,6 +325,13 @@ class ProcgenEnv(gym.Env):
     def agent_pixel(self, size: int = 64) -> tuple[float, float]:
         return self.core.agent_pixel(0, size)
 
+    def __getattr__(self, name: str):
+        # Game-specific queries of the core (heist: keys, doors, has_keys), for env 0.
+        if name in ("keys", "doors", "has_keys"):
+            method = getattr(self.__dict__["core"], name)
+            return lambda: method(0)
+        raise AttributeError(name)
+
 
 def _core(game: str) -> type[GameCore]:
     """The core class of ``game``, imported on first use so ``import lerobot_blindfold`` stays cheap."""
