@@ -1,4 +1,4 @@
-"""Level ranges ("0:200", "250:") and the train/unseen split check shared by envs, recorder and experiments."""
+"""Level ranges ("0:200", "250:max") and the train/unseen split check shared by envs, recorder and experiments."""
 
 from __future__ import annotations
 
@@ -43,15 +43,20 @@ class LevelRange:
 
     @classmethod
     def parse(cls, text: str) -> LevelRange:
-        """``"lo:hi"`` (hi exclusive) or ``"lo:"`` (up to Procgen's maximum)."""
+        """``"lo:hi"`` (hi exclusive); ``"lo:max"`` or ``"lo:"`` run up to Procgen's largest level seed.
+
+        On LeRobot's command line write ``lo:max``: draccus reads values as YAML, where ``250:`` is a mapping.
+        """
+        if str(text).startswith("{") and str(text).endswith(": None}"):
+            raise ValueError(f"level range {text!r} looks like YAML's reading of 'lo:'; write 'lo:max' instead")
         lo_s, sep, hi_s = str(text).partition(":")
         if not sep:
-            raise ValueError(f"level range {text!r} has no ':'; write 'lo:hi' (hi exclusive) or 'lo:'")
+            raise ValueError(f"level range {text!r} has no ':'; write 'lo:hi' (hi exclusive) or 'lo:max'")
         try:
             lo = int(lo_s)
-            hi = int(hi_s) if hi_s.strip() else MAX_LEVEL
+            hi = int(hi_s) if hi_s.strip() not in ("", "max") else MAX_LEVEL
         except ValueError:
-            raise ValueError(f"level range {text!r} is not valid; write 'lo:hi', 'lo:' or 'lo' with integers") from None
+            raise ValueError(f"level range {text!r} is not valid; write 'lo:hi' or 'lo:max' with integers") from None
         if lo < 0 or hi <= lo or hi > MAX_LEVEL:
             raise ValueError(f"level range {text!r} is empty or out of [0, {MAX_LEVEL}); write 'lo:hi' with 0 <= lo < hi")
         return cls(lo, hi)
@@ -73,7 +78,7 @@ class LevelRange:
         return self.start < other.stop and other.start < self.stop
 
     def __str__(self) -> str:
-        return f"{self.start}:{self.stop}"
+        return f"{self.start}:{'max' if self.stop == MAX_LEVEL else self.stop}"
 
 
 def check_disjoint(train: LevelRange, unseen: LevelRange) -> None:
@@ -81,7 +86,7 @@ def check_disjoint(train: LevelRange, unseen: LevelRange) -> None:
     if train.overlaps(unseen):
         raise ValueError(
             f"train levels {train} and unseen levels {unseen} overlap; choose disjoint ranges "
-            f"(e.g. train 0:200, unseen 250:)"
+            f"(e.g. train 0:200, unseen 250:max)"
         )
 
 

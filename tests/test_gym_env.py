@@ -126,6 +126,16 @@ def test_vector_env_same_step_autoreset_and_info() -> None:
     assert len(vec.call("render")) == 4 and vec.call("render")[0].shape == (512, 512, 3)
 
 
+def test_vector_reset_takes_one_seed_per_env_as_lerobot_passes_them() -> None:
+    vec = MazeVectorEnv(num_envs=3, num_levels=200, seed_to_level="index")
+    _, info = vec.reset(seed=[1000, 1001, 1002])
+    assert info["level_seed"].tolist() == [0, 1, 2]  # 1000 % 200 = 0: consecutive seeds, consecutive levels
+    _, again = vec.reset(seed=[1000, 1001, 1002])
+    assert again["level_seed"].tolist() == [0, 1, 2]
+    _, info = vec.reset(seed=5)
+    assert info["level_seed"].tolist() == [5, 6, 7]
+
+
 def test_timeout_is_truncation() -> None:
     env = MazeEnv(num_levels=1, start_level=1)
     env.reset()
@@ -192,3 +202,15 @@ def test_level_ranges_survive_lerobots_yaml_cli() -> None:
         LevelRange.parse("620")
     with pytest.raises(ValueError, match="train levels 10:20 and unseen levels 15:40 overlap"):
         BlindfoldMazeEnv(train_levels="10:20", unseen_levels="15:40")
+
+
+def test_open_level_range_on_the_cli() -> None:
+    import draccus
+
+    from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+    from lerobot_blindfold.levels import MAX_LEVEL, LevelRange
+
+    cfg = draccus.parse(BlindfoldMazeEnv, args=["--unseen_levels=250:max"])
+    assert cfg.unseen_range == LevelRange(250, MAX_LEVEL) == LevelRange.parse("250:")
+    with pytest.raises(ValueError, match="write 'lo:max'"):
+        LevelRange.parse(str({250: None}))  # what YAML makes of "250:"

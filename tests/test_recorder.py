@@ -127,30 +127,33 @@ def test_existing_root_needs_resume_and_matching_config(tmp_path) -> None:
 
 
 def test_a_crash_inside_an_append_is_rolled_back_and_replayed(tmp_path, monkeypatch) -> None:
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot_blindfold.record import v3_writer
 
     root = tmp_path / "ds"
     cfg = make_cfg(root, InformedExpertConfig(), NoBlindfoldConfig(), levels="0:10", flush_every=4)
-    original = LeRobotDataset.save_episode
-    calls = {"n": 0}
+    original = v3_writer._write_json
+    calls = {"info": 0}
 
-    def flaky(self, *a, **k):
-        calls["n"] += 1
-        if calls["n"] == 6:  # the second batch dies half-way through
-            raise KeyboardInterrupt("simulated crash")
-        return original(self, *a, **k)
+    def dies_before_the_second_commit(path, obj, durable):
+        if path.name == "info.json":
+            calls["info"] += 1
+            if calls["info"] == 2:  # the second batch: data, episodes and stats written, totals not yet
+                raise KeyboardInterrupt("simulated crash")
+        return original(path, obj, durable)
 
-    monkeypatch.setattr(LeRobotDataset, "save_episode", flaky)
+    monkeypatch.setattr(v3_writer, "_write_json", dies_before_the_second_commit)
     with pytest.raises(KeyboardInterrupt):
         Recorder(cfg).run()
-    monkeypatch.setattr(LeRobotDataset, "save_episode", original)
+    monkeypatch.setattr(v3_writer, "_write_json", original)
     assert (root / ".snapshot").exists()
+    assert len(list((root / "data").rglob("*.parquet"))) == 2  # the half-appended batch's file is there
     cfg.resume = True
     Recorder(cfg).run()
     ds = load(root)
     meta = json.loads((root / "meta" / "blindfold.json").read_text())
     names = [ep["name"] for ep in meta["episodes"]]
     assert ds.num_episodes == 10 and sorted(names) == sorted(set(names)) and len(names) == 10
+    assert [ep["episode_index"] for ep in meta["episodes"]] == list(range(10))
     assert sorted(np.unique(ds.hf_dataset.with_format("numpy")["level_seed"]).tolist()) == list(range(10))
 
 

@@ -39,8 +39,8 @@ class _ProcgenEnvConfig(EnvConfig):
     """Procgen difficulty: "easy" (the paper's) or "hard"."""
     train_levels: str = "0:200"
     """Level seeds of the `train_levels` suite, 'lo:hi' (hi exclusive). The paper trains on 0:200."""
-    unseen_levels: str = "250:"
-    """Level seeds of the `unseen_levels` suite, 'lo:hi' or 'lo:' (up to 2^31-1); must not overlap training."""
+    unseen_levels: str = "250:max"
+    """Level seeds of the `unseen_levels` suite, 'lo:hi' or 'lo:max' (up to 2^31-1); must not overlap training."""
     use_backgrounds: bool = True
     """Draw Procgen's background images (as the paper did)."""
     use_monochrome_assets: bool = False

@@ -187,7 +187,8 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         self._needs_reset = True
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+        # gymnasium's own seeding takes one int; LeRobot's rollout passes one seed per env.
+        super().reset(seed=int(seed) if isinstance(seed, (int, np.integer)) else None)
         ids = np.arange(self.num_envs)
         if seed is not None:
             seeds = [seed + i for i in ids] if isinstance(seed, (int, np.integer)) else list(seed)

@@ -30,6 +30,7 @@ from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experts.config import ExpertConfig, InformedExpertConfig
 
 from .journal import Journal, atomic_write_json, drop_snapshot, restore_snapshot, take_snapshot
+from .v3_writer import append_episodes
 from .sources import EpisodeSpec, Source, make_source
 
 META_FILE = "blindfold.json"
@@ -139,23 +140,32 @@ class Recorder:
         pending = journal.pending()
         if not pending:
             return
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
         take_snapshot(self.root)
-        ds = LeRobotDataset.resume(self.cfg.dataset.repo_id, root=self.root)
+        loaded = [journal.load(path) for path in pending]
         task = TASKS[self.game]
-        for path in pending:
-            arrays, ep = journal.load(path)
-            length = len(arrays["action"])
-            for t in range(length):
-                ds.add_frame({key: value[t] for key, value in arrays.items()} | {"task": task})
-            ds.save_episode()
-            meta["episodes"].append({**ep, "episode_index": len(meta["episodes"])})
-        ds.finalize()
+        if self.cfg.dataset.video:
+            indices = self._append_with_lerobot([arrays for arrays, _ in loaded], task)
+        else:
+            indices = append_episodes(self.root, [(arrays, task) for arrays, _ in loaded])
+        for index, (_, ep) in zip(indices, loaded, strict=True):
+            meta["episodes"].append({**ep, "episode_index": index})
         atomic_write_json(self.root / "meta" / META_FILE, meta)
         drop_snapshot(self.root)  # the dataset now holds the batch: the journal entries can go
         for path in pending:
             path.unlink()
+
+    def _append_with_lerobot(self, episodes: list[dict[str, np.ndarray]], task: str) -> list[int]:
+        """Video datasets go through LeRobot's own writer (it encodes the videos); slower, same format."""
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        ds = LeRobotDataset.resume(self.cfg.dataset.repo_id, root=self.root)
+        first = ds.meta.total_episodes
+        for arrays in episodes:
+            for t in range(len(arrays["action"])):
+                ds.add_frame({key: value[t] for key, value in arrays.items()} | {"task": task})
+            ds.save_episode()
+        ds.finalize()
+        return list(range(first, first + len(episodes)))
 
     # -- episodes -----------------------------------------------------------------------------------
     def _episode(self, env: Any, expert: Any, blindfold: Any, spec: EpisodeSpec) -> tuple[dict, dict] | None:

@@ -1,0 +1,205 @@
+"""``lerobot-blindfold-experiment``: the paper's BC vs blindfolded-BC comparison from one command.
+
+    lerobot-blindfold-experiment --preset=maze-quick [--steps=1000 --seeds=[0,1,2,3] ...]
+
+1. record demonstrations per arm with the project's recorder (informed / blindfolded scripted experts);
+2. train ``blindfolded_bc`` on each arm with identical settings through the real ``lerobot-train``, per seed;
+3. evaluate every saved checkpoint on the ``train_levels`` and ``unseen_levels`` suites with lerobot-eval's
+   own code path (``make_env``, ``make_policy``, ``eval_policy_all``);
+4. write ``results.json``, ``results.md`` (mean +- std over seeds) and PNG plots, and print the table.
+
+Every stage leaves its result on disk and is skipped when it is already there, so re-running resumes.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import draccus
+
+from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoBlindfoldConfig
+from lerobot_blindfold.envs.procgen_configs import BlindfoldHeistEnv, BlindfoldMazeEnv
+from lerobot_blindfold.experiments.config import PRESETS, Arm, ExperimentConfig
+from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
+from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
+
+log = logging.getLogger("lerobot_blindfold.experiment")
+
+
+def parse_args(argv: list[str]) -> ExperimentConfig:
+    """``--preset=NAME`` expands to that preset's flags; the user's flags follow and override them."""
+    preset = "maze-quick"
+    for arg in argv:
+        if arg.startswith("--preset="):
+            preset = arg.split("=", 1)[1]
+    if preset not in PRESETS:
+        raise SystemExit(f"error: --preset={preset!r} is not valid; choose one of {sorted(PRESETS)}")
+    return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *PRESETS[preset], *argv])
+
+
+class Experiment:
+    def __init__(self, cfg: ExperimentConfig) -> None:
+        self.cfg = cfg
+        self.out = Path(cfg.output_dir or f"outputs/experiments/{cfg.preset}")
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.timings: dict[str, float] = {}
+
+    # -- 1. demonstrations --------------------------------------------------------------------------
+    def env_config(self, train_levels: str | None = None) -> BlindfoldMazeEnv | BlindfoldHeistEnv:
+        cls = BlindfoldMazeEnv if self.cfg.game == "maze" else BlindfoldHeistEnv
+        return cls(
+            train_levels=train_levels or self.cfg.train_levels,
+            unseen_levels=self.cfg.unseen_levels,
+            distribution_mode=self.cfg.distribution_mode,
+        )
+
+    def dataset_dir(self, arm: Arm) -> Path:
+        return self.out / "data" / arm.name.replace("@", "_r")
+
+    def record(self, arm: Arm, episodes_per_level: int) -> Path:
+        root = self.dataset_dir(arm)
+        blindfold = LocalViewConfig(radius=arm.radius) if arm.expert == "blindfolded" else NoBlindfoldConfig()
+        expert = BlindfoldedExpertConfig() if arm.expert == "blindfolded" else InformedExpertConfig()
+        cfg = RecordConfig(
+            env=self.env_config(), expert=expert, blindfold=blindfold,
+            dataset=RecordDatasetConfig(repo_id=f"local/{root.name}", root=str(root),
+                                        episodes_per_level=episodes_per_level),
+            keep_failed=self.cfg.keep_failed, resume=root.exists(), seed=0,
+        )
+        Recorder(cfg).run()  # a finished dataset resumes to "nothing left to do"
+        return root
+
+    def record_all(self) -> dict[str, Path]:
+        t0 = time.perf_counter()
+        roots: dict[str, Path] = {}
+        for arm in sorted(self.cfg.arm_specs, key=lambda a: a.extended):  # informed-ext needs blindfolded first
+            per_level = self.cfg.episodes_per_level
+            if arm.extended:
+                per_level = self._extended_episodes(roots)
+            roots[arm.name] = self.record(arm, per_level)
+        self.timings["record_s"] = time.perf_counter() - t0
+        return roots
+
+    def _extended_episodes(self, roots: dict[str, Path]) -> int:
+        """Demonstrations per level for informed-ext: enough to reach the blindfolded arm's total steps."""
+        blind = json.loads((roots["blindfolded"] / "meta" / "info.json").read_text())["total_frames"]
+        informed_root = roots.get("informed")
+        if informed_root is None:
+            informed_root = self.record(Arm("informed", "informed"), self.cfg.episodes_per_level)
+        informed = json.loads((informed_root / "meta" / "info.json").read_text())["total_frames"]
+        return max(1, math.ceil(self.cfg.episodes_per_level * blind / max(1, informed)))
+
+    # -- 2. training --------------------------------------------------------------------------------
+    def run_dir(self, arm: Arm, seed: int) -> Path:
+        return self.out / "runs" / self.dataset_dir(arm).name / f"seed{seed}"
+
+    def save_freq(self) -> int:
+        return max(1, self.cfg.steps // self.cfg.eval_points)
+
+    def train(self, arm: Arm, seed: int, dataset: Path) -> Path:
+        run = self.run_dir(arm, seed)
+        final = run / "checkpoints" / "last" / "pretrained_model"
+        if self.checkpoints(run) and max(self.checkpoints(run)) >= self.cfg.steps:
+            return run
+        c = self.cfg
+        cmd = [
+            str(Path(sys.executable).with_name("lerobot-train")),
+            f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
+            "--policy.type=blindfolded_bc", f"--policy.device={c.device}", "--policy.push_to_hub=false",
+            f"--policy.history={c.history}", f"--policy.hidden_dim={c.hidden_dim}",
+            f"--policy.impala_channels=[{','.join(map(str, c.impala_channels))}]",
+            f"--policy.optimizer_lr={c.lr}", f"--policy.rollout_memory={c.rollout_memory}",
+            f"--batch_size={c.batch_size}", f"--steps={c.steps}", f"--save_freq={self.save_freq()}",
+            f"--log_freq={max(1, self.save_freq() // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
+            "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={run}",
+        ]
+        if final.exists():  # an interrupted run: continue from its last checkpoint
+            cmd = [cmd[0], f"--config_path={final / 'train_config.json'}", "--resume=true"]
+        elif run.exists():
+            shutil.rmtree(run)  # died before its first checkpoint: start over
+        run.parent.mkdir(parents=True, exist_ok=True)
+        log_path = run.parent / f"{run.name}.train.log"
+        with open(log_path, "a") as fh:
+            proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=_child_env())
+        if proc.returncode != 0:
+            raise RuntimeError(f"lerobot-train failed for {arm.name} seed {seed}; see {log_path}")
+        return run
+
+    @staticmethod
+    def checkpoints(run: Path) -> dict[int, Path]:
+        """Saved checkpoints of a run by training step."""
+        out = {}
+        for d in (run / "checkpoints").glob("[0-9]*"):
+            if (d / "pretrained_model" / "model.safetensors").exists():
+                out[int(d.name)] = d / "pretrained_model"
+        return out
+
+    # -- 3. evaluation ------------------------------------------------------------------------------
+    def evaluate(self, checkpoint: Path, cache: Path) -> dict[str, Any]:
+        """Scores of one checkpoint on both suites, cached as JSON."""
+        if cache.exists():
+            return json.loads(cache.read_text())
+        from lerobot_blindfold.experiments.evaluate import evaluate_checkpoint
+
+        result = evaluate_checkpoint(
+            checkpoint, self.env_config(), n_episodes=self.cfg.eval_episodes,
+            batch_size=self.cfg.eval_batch_size, seed=self.cfg.eval_seed, device=self.cfg.device,
+        )
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps(result, indent=1))
+        return result
+
+    # -- all ----------------------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        from tqdm import tqdm
+
+        from lerobot_blindfold.experiments.report import write_report
+
+        (self.out / "config.json").write_text(json.dumps(draccus.encode(self.cfg), indent=1))
+        roots = self.record_all()
+        jobs = [(arm, seed) for arm in self.cfg.arm_specs for seed in self.cfg.seeds]
+        t0 = time.perf_counter()
+        for arm, seed in tqdm(jobs, desc="train (lerobot-train)", unit="run"):
+            self.train(arm, seed, roots[arm.name])
+        self.timings["train_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        evals: dict[str, dict[int, dict[int, Any]]] = {}
+        points = [(arm, seed, step, ckpt) for arm, seed in jobs
+                  for step, ckpt in sorted(self.checkpoints(self.run_dir(arm, seed)).items())]
+        for arm, seed, step, ckpt in tqdm(points, desc="evaluate (train_levels, unseen_levels)", unit="ckpt"):
+            cache = self.out / "evals" / self.dataset_dir(arm).name / f"seed{seed}" / f"{step:08d}.json"
+            evals.setdefault(arm.name, {}).setdefault(seed, {})[step] = self.evaluate(ckpt, cache)
+        self.timings["eval_s"] = time.perf_counter() - t0
+        return write_report(self.cfg, self.out, roots, evals, self.timings)
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.setdefault("HF_HUB_OFFLINE", "1")
+    env.setdefault("WANDB_MODE", "disabled")
+    return env
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    import datasets
+
+    datasets.disable_progress_bars()
+    cfg = parse_args(sys.argv[1:] if argv is None else argv)
+    t0 = time.perf_counter()
+    results = Experiment(cfg).run()
+    print(f"\nwall time {time.perf_counter() - t0:.0f} s; outputs in {results['output_dir']}")
+    return results
+
+
+if __name__ == "__main__":
+    main()
