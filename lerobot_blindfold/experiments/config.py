@@ -96,6 +96,8 @@ class ExperimentConfig:
     """DataLoader workers of lerobot-train."""
     device: str = "cpu"
     """Torch device for training and evaluation."""
+    parallel: int = 2
+    """Training/evaluation workers side by side, one core each."""
 
     def __post_init__(self) -> None:
         if self.game not in ("maze", "heist"):
@@ -109,6 +111,8 @@ class ExperimentConfig:
         for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "history", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
+        if self.parallel < 1:
+            raise ValueError(f"parallel={self.parallel} must be >= 1")
         if not self.seeds:
             raise ValueError("seeds must list at least one training seed")
 
@@ -118,8 +122,9 @@ PRESETS: dict[str, list[str]] = {
     # The README default: 2 CPU cores, <= 20 minutes after the set-up.
     "maze-quick": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
-        "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=600", "--eval_points=3", "--batch_size=16",
-        "--history=16", "--hidden_dim=128", "--impala_channels=[16,32,32]", "--lr=5e-4", "--eval_episodes=50",
+        "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=400", "--eval_points=2", "--batch_size=16",
+        "--history=8", "--hidden_dim=128", "--impala_channels=[16,32,32]", "--lr=1e-3", "--eval_episodes=40",
+        "--eval_batch_size=40",
     ],
     # A few minutes: the end-to-end test's preset.
     "maze-tiny": [

@@ -57,3 +57,38 @@ def evaluate_checkpoint(
             "successes": successes,
         }
     return suites
+
+
+def main(argv: list[str] | None = None) -> None:
+    """One checkpoint in its own single-threaded process (the experiment runs several side by side)."""
+    import argparse
+    import json
+
+    from lerobot_blindfold.envs.procgen_configs import BlindfoldHeistEnv, BlindfoldMazeEnv
+
+    ap = argparse.ArgumentParser(description="Evaluate a blindfolded_bc checkpoint on train/unseen level suites")
+    ap.add_argument("checkpoint", type=Path)
+    ap.add_argument("out", type=Path, help="where to write the per-suite results (JSON)")
+    ap.add_argument("--game", choices=["maze", "heist"], default="maze")
+    ap.add_argument("--distribution-mode", default="easy")
+    ap.add_argument("--train-levels", default="0:200")
+    ap.add_argument("--unseen-levels", default="250:max")
+    ap.add_argument("--episodes", type=int, default=50)
+    ap.add_argument("--batch-size", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    cls = BlindfoldMazeEnv if args.game == "maze" else BlindfoldHeistEnv
+    env_cfg = cls(train_levels=args.train_levels, unseen_levels=args.unseen_levels,
+                  distribution_mode=args.distribution_mode)
+    result = evaluate_checkpoint(args.checkpoint, env_cfg, args.episodes, args.batch_size, args.seed, args.device)
+    tmp = args.out.with_suffix(".tmp")
+    tmp.parent.mkdir(parents=True, exist_ok=True)
+    tmp.write_text(json.dumps(result, indent=1))
+    tmp.replace(args.out)
+
+
+if __name__ == "__main__":
+    main()

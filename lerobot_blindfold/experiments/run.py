@@ -21,6 +21,7 @@ import shutil
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -145,18 +146,30 @@ class Experiment:
 
     # -- 3. evaluation ------------------------------------------------------------------------------
     def evaluate(self, checkpoint: Path, cache: Path) -> dict[str, Any]:
-        """Scores of one checkpoint on both suites, cached as JSON."""
-        if cache.exists():
-            return json.loads(cache.read_text())
-        from lerobot_blindfold.experiments.evaluate import evaluate_checkpoint
+        """Scores of one checkpoint on both suites (lerobot-eval's code path, single-threaded), cached."""
+        if not cache.exists():
+            c = self.cfg
+            cmd = [
+                sys.executable, "-m", "lerobot_blindfold.experiments.evaluate", str(checkpoint), str(cache),
+                f"--game={c.game}", f"--distribution-mode={c.distribution_mode}", f"--train-levels={c.train_levels}",
+                f"--unseen-levels={c.unseen_levels}", f"--episodes={c.eval_episodes}",
+                f"--batch-size={c.eval_batch_size}", f"--seed={c.eval_seed}", f"--device={c.device}",
+            ]
+            log_path = cache.with_suffix(".log")
+            log_path.parent.mkdir(parents=True, exist_ok=True)
+            with open(log_path, "w") as fh:
+                proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=_child_env())
+            if proc.returncode != 0:
+                raise RuntimeError(f"evaluation of {checkpoint} failed; see {log_path}")
+        return json.loads(cache.read_text())
 
-        result = evaluate_checkpoint(
-            checkpoint, self.env_config(), n_episodes=self.cfg.eval_episodes,
-            batch_size=self.cfg.eval_batch_size, seed=self.cfg.eval_seed, device=self.cfg.device,
-        )
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        cache.write_text(json.dumps(result, indent=1))
-        return result
+    def job(self, arm: Arm, seed: int, dataset: Path) -> dict[int, Any]:
+        """Train one (arm, seed) and evaluate each of its checkpoints: one worker's share of the experiment."""
+        run = self.train(arm, seed, dataset)
+        return {
+            step: self.evaluate(ckpt, self.out / "evals" / self.dataset_dir(arm).name / f"seed{seed}" / f"{step:08d}.json")
+            for step, ckpt in sorted(self.checkpoints(run).items())
+        }
 
     # -- all ----------------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -168,17 +181,16 @@ class Experiment:
         roots = self.record_all()
         jobs = [(arm, seed) for arm in self.cfg.arm_specs for seed in self.cfg.seeds]
         t0 = time.perf_counter()
-        for arm, seed in tqdm(jobs, desc="train (lerobot-train)", unit="run"):
-            self.train(arm, seed, roots[arm.name])
-        self.timings["train_s"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
         evals: dict[str, dict[int, dict[int, Any]]] = {}
-        points = [(arm, seed, step, ckpt) for arm, seed in jobs
-                  for step, ckpt in sorted(self.checkpoints(self.run_dir(arm, seed)).items())]
-        for arm, seed, step, ckpt in tqdm(points, desc="evaluate (train_levels, unseen_levels)", unit="ckpt"):
-            cache = self.out / "evals" / self.dataset_dir(arm).name / f"seed{seed}" / f"{step:08d}.json"
-            evals.setdefault(arm.name, {}).setdefault(seed, {})[step] = self.evaluate(ckpt, cache)
-        self.timings["eval_s"] = time.perf_counter() - t0
+        # Single-threaded workers side by side: on a few cores this beats one multi-threaded run at a time.
+        with ThreadPoolExecutor(max_workers=self.cfg.parallel) as pool, \
+                tqdm(total=len(jobs), desc="train (lerobot-train) + evaluate", unit="run") as bar:
+            futures = {pool.submit(self.job, arm, seed, roots[arm.name]): (arm, seed) for arm, seed in jobs}
+            for fut in as_completed(futures):
+                arm, seed = futures[fut]
+                evals.setdefault(arm.name, {})[seed] = fut.result()
+                bar.update()
+        self.timings["train_eval_s"] = time.perf_counter() - t0
         return write_report(self.cfg, self.out, roots, evals, self.timings)
 
 
@@ -186,10 +198,12 @@ def _child_env() -> dict[str, str]:
     env = dict(os.environ)
     env.setdefault("HF_HUB_OFFLINE", "1")
     env.setdefault("WANDB_MODE", "disabled")
+    env["OMP_NUM_THREADS"] = env["MKL_NUM_THREADS"] = "1"  # one core per worker (see Experiment.run)
     return env
 
 
-def main(argv: list[str] | None = None) -> dict[str, Any]:
+def run_experiment(argv: list[str] | None = None) -> dict[str, Any]:
+    """Parse ``argv`` (default: the command line), run the experiment, return its results."""
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     import datasets
 
@@ -197,8 +211,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     cfg = parse_args(sys.argv[1:] if argv is None else argv)
     t0 = time.perf_counter()
     results = Experiment(cfg).run()
-    print(f"\nwall time {time.perf_counter() - t0:.0f} s; outputs in {results['output_dir']}")
+    results["timings_s"]["wall_s"] = time.perf_counter() - t0
+    print(f"\nwall time {results['timings_s']['wall_s']:.0f} s; outputs in {results['output_dir']}")
     return results
+
+
+def main() -> None:
+    run_experiment()
 
 
 if __name__ == "__main__":
