@@ -53,6 +53,8 @@ class RecordDatasetConfig:
     """Store frames as (lossy) video instead of lossless PNG images."""
     flush_every: int = 50
     """Episodes journaled between two appends to the dataset (each append ends with a finalize)."""
+    writer: str = "fast"
+    """"fast": the project's format-exact v3 writer (images only); "lerobot": LeRobot's own (always for video)."""
 
 
 @dataclass
@@ -75,6 +77,8 @@ class RecordConfig:
     def __post_init__(self) -> None:
         if self.dataset.root is None:
             raise ValueError("--dataset.root is required (the local directory to write the dataset to)")
+        if self.dataset.writer not in ("fast", "lerobot"):
+            raise ValueError(f"--dataset.writer={self.dataset.writer!r} is not valid; choose one of ['fast', 'lerobot']")
         if self.dataset.episodes_per_level < 1:
             raise ValueError(f"--dataset.episodes_per_level={self.dataset.episodes_per_level} must be >= 1")
         if self.max_steps is not None and self.max_steps < 1:
@@ -143,7 +147,7 @@ class Recorder:
         take_snapshot(self.root)
         loaded = [journal.load(path) for path in pending]
         task = TASKS[self.game]
-        if self.cfg.dataset.video:
+        if self.cfg.dataset.video or self.cfg.dataset.writer == "lerobot":
             indices = self._append_with_lerobot([arrays for arrays, _ in loaded], task)
         else:
             indices = append_episodes(self.root, [(arrays, task) for arrays, _ in loaded])
