@@ -122,7 +122,7 @@ PRESETS: dict[str, list[str]] = {
     # The README default: 2 CPU cores, <= 20 minutes after the set-up.
     "maze-quick": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
-        "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=400", "--eval_points=2", "--batch_size=16",
+        "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=300", "--eval_points=2", "--batch_size=16",
         "--history=8", "--hidden_dim=128", "--impala_channels=[16,32,32]", "--lr=1e-3", "--eval_episodes=40",
         "--eval_batch_size=40",
     ],
