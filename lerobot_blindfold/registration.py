@@ -18,6 +18,7 @@ ENV_IDS: dict[str, tuple[str, str | None, int]] = {
         "lerobot_blindfold.procgen.gym_env:HeistVectorEnv",
         1000,
     ),
+    f"{NAMESPACE}/PegInsertion-v0": ("lerobot_blindfold.peg.env:PegInsertionEnv", None, 300),
 }
 
 

@@ -19,6 +19,9 @@ import numpy as np
 import pytest
 
 os.environ["HF_HUB_OFFLINE"] = "1"  # nothing may download models or datasets at test time
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless MuJoCo, whatever imports mujoco first
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # pygame windows without a display
+os.environ.setdefault("WANDB_MODE", "disabled")
 
 _BUILD_PY = Path(__file__).resolve().parent / "oracle" / "build.py"
 

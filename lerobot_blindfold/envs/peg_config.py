@@ -70,7 +70,8 @@ class BlindfoldPegEnv(EnvConfig):
     fps: int = 10
     """Control rate (Hz); also the env's ``control_hz`` (a divisor of 100)."""
     train_shapes: str = ",".join(TRAIN_SHAPES)
-    """Shapes of the ``train_shapes`` suite (comma-separated). The paper's five: hexagon, star, square, plus, triangle."""
+    """Shapes of the ``train_shapes`` suite (comma-separated); the paper's five: hexagon, star, square, plus,
+    triangle."""
     unseen_shapes: str = "rest"
     """Shapes of the ``unseen_shapes`` suite; "rest": every shape not in train_shapes; "": no such suite."""
     clearance_mm: float = 1.0
