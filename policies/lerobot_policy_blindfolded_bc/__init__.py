@@ -1,1 +1,3 @@
 """LeRobot discovers this distribution by name and imports it: register the core's `blindfolded_bc` policy."""
+
+import lerobot_blindfold.policies  # noqa: F401  (registers config, modeling, processor and lr schedule)

@@ -1,0 +1,136 @@
+"""Which rollout memory of `blindfolded_bc` generalises better on unseen maze levels: "episode" or "window"?
+
+Training is identical for both (GRU unrolled over `history`-step windows from a zero state), so each trained
+checkpoint is evaluated twice, differing only in `rollout_memory`:
+  * "episode": the GRU state is carried through the whole episode (up to 500 steps, beyond the training horizon);
+  * "window": each step re-runs the GRU from zero over the last `history` steps (exactly the training condition).
+
+1. record blindfolded-expert maze demonstrations with the project's recorder (once, reused);
+2. train per seed with the real `lerobot-train --policy.type=blindfolded_bc`;
+3. evaluate each final checkpoint on `train_levels` and `unseen_levels` by lerobot-eval's code path
+   (`lerobot_blindfold.experiments.evaluate.evaluate_checkpoint`), once per rollout memory.
+
+    .venv/bin/python benchmarks/rollout_memory.py                  # ~1 h on 2 CPU cores
+    .venv/bin/python benchmarks/rollout_memory.py --seeds 0 --steps 300 --eval-episodes 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+MEMORIES = ("episode", "window")
+
+
+def record(root: Path, levels: str, per_level: int) -> None:
+    from lerobot_blindfold.blindfolds.config import LocalViewConfig
+    from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+    from lerobot_blindfold.experts.config import BlindfoldedExpertConfig
+    from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
+
+    cfg = RecordConfig(
+        env=BlindfoldMazeEnv(train_levels=levels), expert=BlindfoldedExpertConfig(), blindfold=LocalViewConfig(),
+        dataset=RecordDatasetConfig(repo_id="local/maze_bf", root=str(root), episodes_per_level=per_level),
+        keep_failed=False, resume=root.exists(), progress=False,
+    )
+    Recorder(cfg).run()
+
+
+def train(data: Path, run: Path, seed: int, args: argparse.Namespace) -> Path:
+    ckpt = run / "checkpoints" / "last" / "pretrained_model"
+    if ckpt.exists():
+        return ckpt
+    shutil.rmtree(run, ignore_errors=True)
+    cmd = [
+        str(Path(sys.executable).with_name("lerobot-train")), "--dataset.repo_id=local/maze_bf",
+        f"--dataset.root={data}", "--policy.type=blindfolded_bc", "--policy.device=cpu", "--policy.push_to_hub=false",
+        f"--policy.history={args.history}", f"--policy.hidden_dim={args.hidden}", f"--policy.optimizer_lr={args.lr}",
+        f"--batch_size={args.batch}", f"--steps={args.steps}", f"--save_freq={args.steps}",
+        f"--log_freq={max(1, args.steps // 10)}", f"--seed={seed}", "--num_workers=0", "--wandb.enable=false",
+        f"--output_dir={run}",
+    ]
+    run.parent.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, HF_HUB_OFFLINE="1", WANDB_MODE="disabled")
+    with open(run.parent / f"{run.name}.train.log", "w") as log:
+        subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, check=True)
+    return ckpt
+
+
+def with_memory(ckpt: Path, memory: str, out: Path) -> Path:
+    """A copy of the checkpoint whose config selects `memory` (as `--policy.rollout_memory=` would)."""
+    target = out / f"{ckpt.parents[2].name}_{memory}"
+    shutil.rmtree(target, ignore_errors=True)
+    shutil.copytree(ckpt, target)
+    config = json.loads((target / "config.json").read_text())
+    config["rollout_memory"] = memory
+    (target / "config.json").write_text(json.dumps(config, indent=4))
+    return target
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", type=Path, default=REPO / "outputs" / "benchmarks" / "rollout_memory")
+    p.add_argument("--levels", default="0:100", help="training levels demonstrated")
+    p.add_argument("--unseen", default="1000:max", help="unseen levels evaluated")
+    p.add_argument("--per-level", type=int, default=4, help="demonstrations per level")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--steps", type=int, default=1500)
+    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--history", type=int, default=16)
+    p.add_argument("--hidden", type=int, default=128)
+    p.add_argument("--lr", type=float, default=5e-4)
+    p.add_argument("--eval-episodes", type=int, default=100)
+    p.add_argument("--eval-seed", type=int, default=1000)
+    args = p.parse_args(argv)
+
+    import torch
+
+    from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+    from lerobot_blindfold.experiments.evaluate import evaluate_checkpoint
+
+    t0 = time.perf_counter()
+    data = args.out / "data" / "maze_bf"
+    record(data, args.levels, args.per_level)
+    info = json.loads((data / "meta" / "info.json").read_text())
+    env_cfg = BlindfoldMazeEnv(train_levels=args.levels, unseen_levels=args.unseen)
+    rows: list[dict[str, Any]] = []
+    for seed in args.seeds:
+        ckpt = train(data, args.out / "runs" / f"seed{seed}", seed, args)
+        for memory in MEMORIES:
+            torch.manual_seed(seed)
+            suites = evaluate_checkpoint(with_memory(ckpt, memory, args.out / "ckpt_variants"), env_cfg,
+                                         args.eval_episodes, min(50, args.eval_episodes), args.eval_seed)
+            row = {"seed": seed, "memory": memory} | {s: suites[s]["success"] for s in suites}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    summary = {}
+    for memory in MEMORIES:
+        summary[memory] = {}
+        for suite in ("train_levels", "unseen_levels"):
+            vals = [r[suite] for r in rows if r["memory"] == memory]
+            summary[memory][suite] = {"mean": statistics.mean(vals),
+                                      "std": statistics.stdev(vals) if len(vals) > 1 else 0.0}
+    result = {"dataset": {"episodes": info["total_episodes"], "frames": info["total_frames"]},
+              "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "rows": rows,
+              "summary": summary, "wall_s": round(time.perf_counter() - t0)}
+    (args.out / "results.json").write_text(json.dumps(result, indent=2))
+    print("\n| rollout_memory | train_levels success | unseen_levels success |\n|---|---|---|")
+    for memory in MEMORIES:
+        s = summary[memory]
+        print(f"| {memory} | {s['train_levels']['mean']:.3f} ± {s['train_levels']['std']:.3f} "
+              f"| {s['unseen_levels']['mean']:.3f} ± {s['unseen_levels']['std']:.3f} |")
+    print(f"\n{len(args.seeds)} seeds x {args.eval_episodes} episodes per suite; wall {result['wall_s']} s")
+    return result
+
+
+if __name__ == "__main__":
+    main()

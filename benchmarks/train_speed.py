@@ -1,0 +1,172 @@
+"""Training throughput of `blindfolded_bc` vs LeRobot's ACT: samples/s and the share of each step spent on data.
+
+Runs lerobot-train's own loop pieces (``make_dataset`` with delta timestamps, ``EpisodeAwareSampler``, the
+DataLoader with lerobot-train's worker options, the policy preprocessor, forward / backward / grad clip / Adam)
+on a maze dataset recorded by the project's recorder (PNG 64x64 frames; recorded once into ``--data-dir``).
+A step's data time is what lerobot-train logs as ``data_s`` (``next(dataloader)`` + uint8 -> float + the
+preprocessor); the rest is ``updt_s``. The share is data / (data + update); samples/s = batch / step time.
+
+    .venv/bin/python benchmarks/train_speed.py                     # both policies, 2 cores, workers 0 and 2
+    .venv/bin/python benchmarks/train_speed.py --policies bc --workers 2 --steps 6
+
+`blindfolded_bc`: batch 64 windows x history 32 (2048 frames per step), IMPALA 16/32/32, GRU `--hidden`
+(default 1024, the paper's maze size). ACT at a comparable size: ResNet-18 backbone (its smallest), one encoder
+/ decoder / VAE layer of width 256, chunk 32 (as many action targets per sample as the BC window), batch 64.
+ACT regresses continuous actions, so its batches get the action index as a float (B, 32, 1) tensor, and ACT
+0.6.1 reads `observation.state` (only for its device) even without a state feature, so it gets a dummy one
+(both counted in data time); everything else is the same dataset and loader.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def record_dataset(root: Path, levels: str, per_level: int) -> None:
+    """Blindfolded-expert maze demonstrations, written by the project's recorder (what training uses)."""
+    from lerobot_blindfold.blindfolds.config import LocalViewConfig
+    from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+    from lerobot_blindfold.experts.config import BlindfoldedExpertConfig
+    from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
+
+    cfg = RecordConfig(
+        env=BlindfoldMazeEnv(train_levels=levels), expert=BlindfoldedExpertConfig(), blindfold=LocalViewConfig(),
+        dataset=RecordDatasetConfig(repo_id="local/bench_maze", root=str(root), episodes_per_level=per_level),
+        keep_failed=False, progress=False,
+    )
+    Recorder(cfg).run()
+
+
+def policy_config(name: str, hidden: int, history: int) -> Any:
+    if name == "bc":
+        from lerobot_blindfold.policies.blindfolded_bc import BlindfoldedBCConfig
+
+        return BlindfoldedBCConfig(device="cpu", push_to_hub=False, hidden_dim=hidden, history=history)
+    from lerobot.policies.act.configuration_act import ACTConfig
+
+    return ACTConfig(
+        device="cpu", push_to_hub=False, chunk_size=history, n_action_steps=history, dim_model=256, n_heads=8,
+        dim_feedforward=1024, n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1,
+        pretrained_backbone_weights=None,
+    )
+
+
+def measure(name: str, root: Path, args: argparse.Namespace, workers: int) -> dict[str, Any]:
+    from lerobot.configs.default import DatasetConfig
+    from lerobot.configs.train import TrainPipelineConfig
+    from lerobot.datasets.factory import make_dataset
+    from lerobot.datasets.sampler import EpisodeAwareSampler
+    from lerobot.optim.factory import make_optimizer_and_scheduler
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+    from lerobot.scripts.lerobot_train import _dataloader_worker_kwargs
+    from lerobot.utils.utils import cycle
+
+    torch.manual_seed(0)
+    cfg = TrainPipelineConfig(
+        dataset=DatasetConfig(repo_id="local/bench_maze", root=str(root)),
+        policy=policy_config(name, args.hidden, args.history), batch_size=args.batch, num_workers=workers,
+        steps=args.warmup + args.steps, output_dir=Path(tempfile.mkdtemp()) / "out",
+    )
+    cfg.validate()
+    dataset = make_dataset(cfg)
+    policy = make_policy(cfg.policy, ds_meta=dataset.meta)
+    pre, _ = make_pre_post_processors(cfg.policy, dataset_stats=dataset.meta.stats)
+    optimizer, _ = make_optimizer_and_scheduler(cfg, policy)
+    sampler = EpisodeAwareSampler(
+        dataset.meta.episodes["dataset_from_index"], dataset.meta.episodes["dataset_to_index"],
+        episode_indices_to_use=dataset.episodes, shuffle=True, seed=0,
+        absolute_to_relative_idx=dataset.absolute_to_relative_idx,
+    )
+    loader = torch.utils.data.DataLoader(
+        dataset, num_workers=workers, batch_size=cfg.batch_size, sampler=sampler, drop_last=False,
+        **_dataloader_worker_kwargs(cfg),
+    )
+    batches = cycle(loader)
+    policy.train()
+    data_s, update_s = [], []
+    for step in range(cfg.steps):
+        t0 = time.perf_counter()
+        batch = next(batches)
+        for key in dataset.meta.camera_keys:
+            if key in batch and batch[key].dtype == torch.uint8:
+                batch[key] = batch[key].to(torch.float32) / 255.0
+        if name == "act":
+            batch["action"] = batch["action"].to(torch.float32).unsqueeze(-1)
+            batch["observation.state"] = torch.zeros(batch["action"].shape[0], 1)
+        batch = pre(batch)
+        t1 = time.perf_counter()
+        loss, _ = policy.forward(batch)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.optimizer.grad_clip_norm)
+        optimizer.step()
+        optimizer.zero_grad()
+        t2 = time.perf_counter()
+        if step >= args.warmup:
+            data_s.append(t1 - t0)
+            update_s.append(t2 - t1)
+        print(f"  {name} workers={workers} step {step}: data {t1 - t0:.3f}s update {t2 - t1:.3f}s", flush=True)
+    del batches, loader  # stop the workers before the next run
+    data, update = sum(data_s), sum(update_s)
+    frames = args.batch * (args.history if name == "bc" else 1)
+    return {
+        "policy": "blindfolded_bc" if name == "bc" else "act",
+        "workers": workers,
+        "params_M": round(sum(p.numel() for p in policy.parameters()) / 1e6, 2),
+        "frames_per_step": frames,
+        "samples_per_s": round(args.batch * len(data_s) / (data + update), 2),
+        "step_s": round((data + update) / len(data_s), 3),
+        "data_wait_share": round(data / (data + update), 4),
+        "data_s_median": round(statistics.median(data_s), 4),
+        "update_s_median": round(statistics.median(update_s), 4),
+    }
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--policies", nargs="+", default=["bc", "act"], choices=["bc", "act"])
+    parser.add_argument("--workers", nargs="+", type=int, default=[0, 2], help="DataLoader workers to try")
+    parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument("--history", type=int, default=32, help="BC window length and ACT chunk size")
+    parser.add_argument("--hidden", type=int, default=1024, help="blindfolded_bc hidden_dim")
+    parser.add_argument("--steps", type=int, default=8, help="timed steps per run")
+    parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--cores", type=int, default=2, help="CPU cores the run is pinned to")
+    parser.add_argument("--data-dir", type=Path, default=REPO / "outputs" / "benchmarks" / "train_speed_maze")
+    parser.add_argument("--levels", default="0:60", help="levels recorded for the dataset (once)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    args = parser.parse_args(argv)
+
+    cores = sorted(os.sched_getaffinity(0))[: args.cores]
+    os.sched_setaffinity(0, set(cores))  # DataLoader workers inherit the same cores
+    torch.set_num_threads(len(cores))
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    if not (args.data_dir / "meta" / "info.json").exists():
+        print(f"recording the benchmark dataset into {args.data_dir} ...", flush=True)
+        record_dataset(args.data_dir, args.levels, per_level=1)
+    info = json.loads((args.data_dir / "meta" / "info.json").read_text())
+    print(f"dataset: {info['total_episodes']} episodes, {info['total_frames']} frames; cores {cores}", flush=True)
+
+    rows = [measure(name, args.data_dir, args, w) for name in args.policies for w in args.workers]
+    header = ("policy", "workers", "params_M", "frames_per_step", "samples_per_s", "step_s", "data_wait_share")
+    print("\n| " + " | ".join(header) + " |\n|" + "---|" * len(header))
+    for row in rows:
+        print("| " + " | ".join(str(row[h]) for h in header) + " |")
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2))
+    return rows
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main() else 1)

@@ -1,0 +1,236 @@
+"""The `blindfolded_bc` policy: per-step encoder -> single GRU -> categorical or diagonal-Gaussian head.
+
+Training (`forward`) unrolls the GRU over LeRobot's delta-index windows `(B, T, ...)` from a zero state, skipping
+padded steps (`<key>_is_pad`) both in the recurrence and in the loss. Rollout (`select_action`) gets one step
+`(B, ...)` at a time and either carries the GRU state through the episode or re-runs the last `history` steps,
+per `config.rollout_memory`; `reset()` clears it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION
+from torch import Tensor, nn
+from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
+
+from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
+from lerobot_blindfold.policies.blindfolded_bc.encoders import (
+    ImpalaEncoder,
+    ResNet10Encoder,
+    StateEncoder,
+    flat_size,
+)
+
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+class BlindfoldedBCModel(nn.Module):
+    """The network: observation encoder (shared across cameras) + state MLP -> GRU -> head."""
+
+    def __init__(self, config: BlindfoldedBCConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.image_keys = list(config.image_features)
+        self.state_keys = config.state_feature_keys
+        self.state_dims = [flat_size(config.input_features[k].shape) for k in self.state_keys]
+
+        in_dim = 0
+        self.image_encoder: nn.Module | None = None
+        if self.image_keys:
+            image_shape = config.image_features[self.image_keys[0]].shape
+            embed = config.image_embed_dim or config.hidden_dim
+            if config.resolved_image_encoder() == "impala":
+                self.image_encoder = ImpalaEncoder(image_shape, embed, config.impala_channels)
+            else:
+                self.image_encoder = ResNet10Encoder(
+                    embed, config.resnet_pretrained_path, freeze=config.freeze_image_encoder
+                )
+            in_dim += embed * len(self.image_keys)
+        self.state_encoder: StateEncoder | None = None
+        if self.state_keys:
+            self.state_encoder = StateEncoder(sum(self.state_dims), config.state_embed_dim)
+            in_dim += config.state_embed_dim
+
+        self.gru = nn.GRU(in_dim, config.hidden_dim, num_layers=config.gru_layers, batch_first=True)
+        self.categorical = config.action_head == "categorical"
+        self.action_dim = int(config.action_feature.shape[0])
+        out_dim = config.num_discrete_actions if self.categorical else 2 * self.action_dim
+        self.head = nn.Linear(config.hidden_dim, out_dim)
+        # Orthogonal, gain 1. gen_dgrl's feed-forward head uses gain 0.01, but behind a GRU that starves the
+        # recurrence of gradient: a memory task then stalls at the marginal action distribution.
+        nn.init.orthogonal_(self.head.weight, gain=1.0)
+        nn.init.zeros_(self.head.bias)
+
+    def encode(self, batch: dict[str, Tensor], b: int, t: int) -> Tensor:
+        """Encode observations shaped `(B, T, ...)` (or `(B, ...)` when `t == 1`) into `(B, T, E)` features."""
+        parts: list[Tensor] = []
+        if self.image_encoder is not None:
+            for key in self.image_keys:
+                img = batch[key]
+                img = img.reshape(b * t, *img.shape[-3:]).to(torch.float32)
+                parts.append(self.image_encoder(img).view(b, t, -1))
+        if self.state_encoder is not None:
+            states = [batch[k].reshape(b, t, d).to(torch.float32) for k, d in zip(self.state_keys, self.state_dims)]
+            parts.append(self.state_encoder(torch.cat(states, dim=-1)))
+        return torch.cat(parts, dim=-1)
+
+    def unroll(self, x: Tensor, valid: Tensor | None) -> Tensor:
+        """Run the GRU over `(B, T, E)` from a zero state; invalid (padded) steps neither read nor update the state.
+
+        Valid steps of each row are moved to the front (time order kept), packed, run, and scattered back; the
+        outputs at padded positions are left zero and must be masked out by the caller.
+        """
+        if valid is None or bool(valid.all()):
+            return self.gru(x)[0]
+        b, t, e = x.shape
+        order = torch.argsort((~valid).to(torch.int8), dim=1, stable=True)
+        lengths = valid.sum(dim=1)
+        compact = torch.gather(x, 1, order.unsqueeze(-1).expand(b, t, e))
+        packed = pack_padded_sequence(compact, lengths.clamp(min=1).cpu(), batch_first=True, enforce_sorted=False)
+        out, _ = pad_packed_sequence(self.gru(packed)[0], batch_first=True, total_length=t)
+        out = out * (torch.arange(t, device=x.device)[None, :] < lengths[:, None]).unsqueeze(-1)
+        return torch.zeros_like(out).scatter(1, order.unsqueeze(-1).expand_as(out), out)
+
+    def dist_params(self, features: Tensor) -> tuple[Tensor, Tensor | None]:
+        """Head output: `(logits, None)` for the categorical head, `(mean, log_std)` for the Gaussian one."""
+        out = self.head(features)
+        if self.categorical:
+            return out, None
+        mean, log_std = out.split(self.action_dim, dim=-1)
+        return mean, log_std.clamp(self.config.min_log_std, self.config.max_log_std)
+
+
+class BlindfoldedBCPolicy(PreTrainedPolicy):
+    """Recurrent behavioural cloning (LeRobot policy type `blindfolded_bc`)."""
+
+    config_class = BlindfoldedBCConfig
+    name = "blindfolded_bc"
+
+    def __init__(
+        self,
+        config: BlindfoldedBCConfig,
+        dataset_stats: dict[str, dict[str, Tensor]] | None = None,
+        **kwargs: Any,  # make_policy / from_pretrained pass dataset_meta=..., and may add more
+    ) -> None:
+        super().__init__(config)
+        config.validate_features()
+        self.config: BlindfoldedBCConfig = config
+        if config.action_head == "categorical" and dataset_stats and ACTION in dataset_stats:
+            top = int(torch.as_tensor(dataset_stats[ACTION]["max"]).max().item())
+            if top >= config.num_discrete_actions:
+                raise ValueError(
+                    f"dataset action index {top} is out of range for num_discrete_actions="
+                    f"{config.num_discrete_actions}; raise --policy.num_discrete_actions"
+                )
+        self.model = BlindfoldedBCModel(config)
+        self._hidden: Tensor | None = None
+        self._window: deque[Tensor] = deque(maxlen=config.history)
+        self._batch_size: int | None = None
+
+    # -- LeRobot API --------------------------------------------------------------------------------------------
+    def get_optim_params(self) -> list[nn.Parameter]:
+        # A list (not a dict): lerobot passes it straight to torch.optim; a frozen trunk is left out.
+        return [p for p in self.parameters() if p.requires_grad]
+
+    def reset(self) -> None:
+        """Forget the episode: the next `select_action` starts from a zero GRU state and an empty window."""
+        self._hidden = None
+        self._window.clear()
+        self._batch_size = None
+
+    def _time_layout(self, batch: dict[str, Tensor]) -> tuple[int, int]:
+        """(B, T) of a training batch, read from the action (`(B, T)` discrete, `(B, T, A)` continuous)."""
+        action = batch[ACTION]
+        windowed_ndim = 2 if self.model.categorical else 3
+        if action.ndim == windowed_ndim:
+            return int(action.shape[0]), int(action.shape[1])
+        return int(action.shape[0]), 1
+
+    def _valid_mask(self, batch: dict[str, Tensor], b: int, t: int) -> Tensor | None:
+        keys = [*self.model.image_keys, *self.model.state_keys, ACTION]
+        pads = [batch[f"{k}_is_pad"].reshape(b, t) for k in keys if f"{k}_is_pad" in batch]
+        if not pads:
+            return None
+        return ~torch.stack(pads).any(dim=0)
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict[str, float]]:
+        """NLL of the demonstrated actions over every valid step of the windows.
+
+        `reduction="none"` returns the per-window mean NLL `(B,)` (LeRobot's sample weighting).
+        """
+        if reduction not in ("mean", "none"):
+            raise ValueError(f"reduction={reduction!r} is not valid; choose one of ['mean', 'none']")
+        b, t = self._time_layout(batch)
+        valid = self._valid_mask(batch, b, t)
+        feats = self.model.unroll(self.model.encode(batch, b, t), valid)
+        params, log_std = self.model.dist_params(feats)
+        target = batch[ACTION]
+        if self.model.categorical:
+            target = target.reshape(b, t).long()
+            k = self.config.num_discrete_actions
+            if bool(((target < 0) | (target >= k)).any()):
+                bad = int(target[(target < 0) | (target >= k)][0])
+                raise ValueError(f"action index {bad} is out of range for num_discrete_actions={k}")
+            nll = F.cross_entropy(params.reshape(b * t, -1), target.reshape(-1), reduction="none").view(b, t)
+            hit = (params.argmax(dim=-1) == target).float()
+        else:
+            target = target.reshape(b, t, -1).to(params.dtype)
+            assert log_std is not None
+            z = (target - params) * torch.exp(-log_std)
+            nll = (0.5 * z.square() + log_std + _LOG_SQRT_2PI).sum(dim=-1)
+            hit = (target - params).square().mean(dim=-1)
+        weight = torch.ones_like(nll) if valid is None else valid.to(nll.dtype)
+        n_valid = weight.sum().clamp(min=1.0)
+        metric_name = "accuracy" if self.model.categorical else "action_mse"
+        with torch.no_grad():
+            info = {
+                "nll": ((nll * weight).sum() / n_valid).item(),
+                metric_name: ((hit * weight).sum() / n_valid).item(),
+                "valid_frac": weight.mean().item(),
+            }
+        if reduction == "none":
+            return (nll * weight).sum(dim=1) / weight.sum(dim=1).clamp(min=1.0), info
+        return (nll * weight).sum() / n_valid, info
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
+        """One action per env for the current step: `(B, 1)` int64 index or `(B, A)` float Gaussian mean."""
+        first_key = (self.model.image_keys or self.model.state_keys)[0]
+        obs = batch[first_key]
+        b = int(obs.shape[0]) if obs.ndim > len(self.config.input_features[first_key].shape) else 1
+        if self._batch_size is not None and b != self._batch_size:
+            raise ValueError(
+                f"select_action got a batch of {b} envs but the episode started with {self._batch_size}; "
+                "call reset() between episodes"
+            )
+        self._batch_size = b
+        x = self.model.encode(batch, b, 1)
+        if self.config.rollout_memory == "episode":
+            out, self._hidden = self.model.gru(x, self._hidden)
+        else:
+            self._window.append(x[:, 0])
+            out, _ = self.model.gru(torch.stack(tuple(self._window), dim=1))
+        params, _ = self.model.dist_params(out[:, -1])
+        if not self.model.categorical:
+            return params
+        if self.config.discrete_action_selection == "argmax":
+            return params.argmax(dim=-1, keepdim=True)
+        return torch.distributions.Categorical(logits=params).sample().unsqueeze(-1)
+
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
+        """A one-step chunk `(B, 1, A)`; like `select_action` it advances the recurrent state."""
+        return self.select_action(batch)[:, None]
+
+    def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
+        # cuDNN flattens GRU weights into views of one buffer, which safetensors refuses to save; cloned
+        # contiguous tensors save on every device.
+        if state_dict is None:
+            state_dict = {k: v.detach().clone().contiguous() for k, v in self.state_dict().items()}
+        super()._save_pretrained(save_directory, state_dict=state_dict)
