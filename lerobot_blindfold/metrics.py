@@ -91,7 +91,8 @@ def markdown_table(results: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+def run(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    """Parse ``argv``, print the table, return the results."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("roots", nargs="+", type=Path, help="dataset directories written by lerobot-blindfold-record")
     ap.add_argument("--json", type=Path, default=None, help="also write the results (with per-episode rows) here")
@@ -104,6 +105,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return results
+
+
+def main() -> None:
+    run()
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ import numpy as np
 from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoBlindfoldConfig
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
-from lerobot_blindfold.metrics import main, visitation
+from lerobot_blindfold.metrics import run, visitation
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
 
 
@@ -29,7 +29,7 @@ def test_metrics_table_from_recorded_datasets(tmp_path, capsys) -> None:
             dataset=RecordDatasetConfig(root=str(root)), progress=False,
         )).run()
         roots.append(root)
-    informed, blind = main([str(r) for r in roots] + ["--json", str(tmp_path / "m.json")])
+    informed, blind = run([str(r) for r in roots] + ["--json", str(tmp_path / "m.json")])
     out = capsys.readouterr().out
     assert "| informed | none |" in out and "| blindfolded | local_view |" in out
     # A shortest path in a perfect maze visits each cell once: entropy = log2(#cells), coverage = #cells / open.
