@@ -44,13 +44,13 @@ def test_tiny_experiment_end_to_end_and_resume(tmp_path) -> None:
     for png in ("scores.png", "exploration.png"):
         with Image.open(out / png) as im:
             assert im.size[0] > 400 and im.size[1] > 200
-    assert results["arms"]["informed"]["final"] == saved["arms"]["informed"]["final"]
+    assert json.loads(json.dumps(results["arms"]["informed"]["final"])) == saved["arms"]["informed"]["final"]
 
     # Re-running reuses every recording, checkpoint and evaluation.
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.suffix in (".json", ".log", ".safetensors")
               and p.name != "results.json" and p.parent != out}
     again = run_experiment([*TINY, f"--output_dir={out}"])
-    assert again["arms"]["blindfolded"]["final"] == saved["arms"]["blindfolded"]["final"]
+    assert json.loads(json.dumps(again["arms"]["blindfolded"]["final"])) == saved["arms"]["blindfolded"]["final"]
     changed = [p for p, t in stamps.items() if p.stat().st_mtime_ns != t]
     assert not changed, changed
 

@@ -157,6 +157,20 @@ def test_a_crash_inside_an_append_is_rolled_back_and_replayed(tmp_path, monkeypa
     assert sorted(np.unique(ds.hf_dataset.with_format("numpy")["level_seed"]).tolist()) == list(range(10))
 
 
+def test_episodes_already_appended_are_not_replayed_from_the_journal(tmp_path, monkeypatch) -> None:
+    """A kill after an append committed but before its journal entries were deleted must not duplicate them."""
+    root = tmp_path / "ds"
+    cfg = make_cfg(root, InformedExpertConfig(), NoBlindfoldConfig(), levels="0:6", flush_every=3)
+    monkeypatch.setattr("pathlib.Path.unlink", lambda self, missing_ok=False: None)  # journal entries stay
+    Recorder(cfg).run()
+    monkeypatch.undo()
+    assert len(list((root / ".journal").glob("*.npz"))) == 6
+    cfg.resume = True
+    Recorder(cfg).run()
+    assert load(root).num_episodes == 6
+    assert not list((root / ".journal").glob("*.npz"))
+
+
 def test_sigkill_mid_recording_then_resume(tmp_path) -> None:
     root = tmp_path / "ds"
     args = [

@@ -144,8 +144,18 @@ class Recorder:
         pending = journal.pending()
         if not pending:
             return
+        known = {ep["name"] for ep in meta["episodes"]}
+        loaded, fresh = [], []
+        for path in pending:
+            arrays, ep = journal.load(path)
+            if ep["name"] in known:  # appended already; the run died before its journal entry was deleted
+                path.unlink()
+                continue
+            loaded.append((arrays, ep))
+            fresh.append(path)
+        if not loaded:
+            return
         take_snapshot(self.root)
-        loaded = [journal.load(path) for path in pending]
         task = TASKS[self.game]
         if self.cfg.dataset.video or self.cfg.dataset.writer == "lerobot":
             indices = self._append_with_lerobot([arrays for arrays, _ in loaded], task)
@@ -155,7 +165,7 @@ class Recorder:
             meta["episodes"].append({**ep, "episode_index": index})
         atomic_write_json(self.root / "meta" / META_FILE, meta)
         drop_snapshot(self.root)  # the dataset now holds the batch: the journal entries can go
-        for path in pending:
+        for path in fresh:
             path.unlink()
 
     def _append_with_lerobot(self, episodes: list[dict[str, np.ndarray]], task: str) -> list[int]:
