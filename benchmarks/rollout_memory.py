@@ -10,7 +10,7 @@ checkpoint is evaluated twice, differing only in `rollout_memory`:
 3. evaluate each final checkpoint on `train_levels` and `unseen_levels` by lerobot-eval's code path
    (`lerobot_blindfold.experiments.evaluate.evaluate_checkpoint`), once per rollout memory.
 
-    .venv/bin/python benchmarks/rollout_memory.py                  # ~1 h on 2 CPU cores
+    .venv/bin/python benchmarks/rollout_memory.py                  # ~1.5 h on 2 shared CPU cores
     .venv/bin/python benchmarks/rollout_memory.py --seeds 0 --steps 300 --eval-episodes 20
 """
 
@@ -54,6 +54,7 @@ def train(data: Path, run: Path, seed: int, args: argparse.Namespace) -> Path:
         str(Path(sys.executable).with_name("lerobot-train")), "--dataset.repo_id=local/maze_bf",
         f"--dataset.root={data}", "--policy.type=blindfolded_bc", "--policy.device=cpu", "--policy.push_to_hub=false",
         f"--policy.history={args.history}", f"--policy.hidden_dim={args.hidden}", f"--policy.optimizer_lr={args.lr}",
+        f"--policy.impala_channels=[{','.join(map(str, args.impala))}]",
         f"--batch_size={args.batch}", f"--steps={args.steps}", f"--save_freq={args.steps}",
         f"--log_freq={max(1, args.steps // 10)}", f"--seed={seed}", "--num_workers=0", "--wandb.enable=false",
         f"--output_dir={run}",
@@ -82,12 +83,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--levels", default="0:100", help="training levels demonstrated")
     p.add_argument("--unseen", default="1000:max", help="unseen levels evaluated")
     p.add_argument("--per-level", type=int, default=4, help="demonstrations per level")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     p.add_argument("--steps", type=int, default=1500)
-    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--batch", type=int, default=32)
     p.add_argument("--history", type=int, default=16)
     p.add_argument("--hidden", type=int, default=128)
-    p.add_argument("--lr", type=float, default=5e-4)
+    p.add_argument("--impala", type=int, nargs="+", default=[8, 16, 16], help="IMPALA stage channels")
+    p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--eval-seed", type=int, default=1000)
     args = p.parse_args(argv)
