@@ -30,70 +30,65 @@ def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
 @PreTrainedConfig.register_subclass("blindfolded_bc")
 @dataclass
 class BlindfoldedBCConfig(PreTrainedConfig):
-    """Recurrent BC policy of "Blindfolded Experts Generalize Better".
+    """Recurrent BC policy of "Blindfolded Experts Generalize Better": per-step encoder -> single GRU -> head."""
 
-    Sequence / memory:
-        history: Length T of the training windows (LeRobot delta indices `range(1-T, 1)` on every `observation.*`
-            key and on `action`); the GRU is unrolled over these T steps from a zero state, the loss covers every
-            non-padded step. Also the window length re-run at rollout when `rollout_memory="window"`.
-        rollout_memory: "episode" carries the GRU state through the whole episode (cleared by `reset()`);
-            "window" re-runs the GRU from a zero state over the last `history` steps each step, exactly as in
-            training.
-
-    Architecture:
-        image_encoder: "impala" (IMPALA ResNet for 64x64 game frames), "resnet10" (camera frames; several cameras
-            share its weights) or "auto" (impala when every frame's longer side is < 96 px, else resnet10).
-        impala_channels: Channels of the IMPALA stages (paper: 16, 32, 32).
-        hidden_dim: GRU hidden size; also the IMPALA fc output size (paper: 1024 maze, 512/1024 heist, 1024 peg).
-        image_embed_dim: Per-camera feature size of the ResNet-10 projection (None: `hidden_dim`).
-        state_embed_dim: Output size of the MLP over the concatenated state vectors (`observation.state`, ...).
-        gru_layers: Number of stacked GRU layers (paper: 1).
-        resnet_pretrained_path: Local file with torchvision-layout ResNet-10 weights (never downloaded).
-        freeze_image_encoder: Keep the ResNet-10 trunk frozen (paper: frozen ImageNet ResNet-10 for peg).
-
-    Head:
-        action_head: "categorical" (discrete action index, softmax + NLL), "gaussian" (continuous actions, diagonal
-            Gaussian NLL; the action taken is the mean) or "auto" (categorical if the dataset's `action` dtype is an
-            integer type, else gaussian; resolved when the policy is built from a dataset and saved resolved).
-        num_discrete_actions: Number of classes of the categorical head (Procgen: 15).
-        discrete_action_selection: "sample" from the softmax (gen_dgrl protocol) or "argmax".
-        min_log_std / max_log_std: Clamp of the Gaussian head's log standard deviation. The floor (sigma >= 0.05 on
-            the [-1, 1] action scale) keeps the NLL from collapsing sigma on easy steps and neglecting hard ones.
-
-    Optimisation:
-        optimizer_lr, optimizer_weight_decay, optimizer_grad_clip_norm: Adam preset (paper: Adam; lr 1e-5 Procgen,
-            3e-4 peg).
-        lr_decay_steps / lr_decay_factor: Multiply the lr by `lr_decay_factor` at each listed step (paper peg:
-            x0.5 at 10K/50K, 100K, 150K, 200K); empty: constant lr.
-    """
-
+    # -- sequence / memory
     history: int = 32
+    """Length T of the training windows (delta indices `range(1-T, 1)` on every `observation.*` key and on
+    `action`); the GRU is unrolled over them from a zero state, the loss covers every non-padded step. Also the
+    window re-run at rollout when `rollout_memory="window"`."""
     rollout_memory: str = "episode"
+    """"episode" carries the GRU state through the whole episode (cleared by `reset()`); "window" re-runs the GRU
+    from a zero state over the last `history` steps each step, exactly as in training."""
 
+    # -- architecture
     image_encoder: str = "auto"
+    """"impala" (IMPALA ResNet for 64x64 game frames), "resnet10" (camera frames; cameras share its weights) or
+    "auto" (impala when every frame's longer side is < 96 px, else resnet10)."""
     impala_channels: list[int] = field(default_factory=lambda: [16, 32, 32])
+    """Channels of the IMPALA stages (paper: 16, 32, 32)."""
     hidden_dim: int = 256
+    """GRU hidden size, also the IMPALA fc output size (paper: 1024 maze, 512/1024 heist, 1024 peg)."""
     image_embed_dim: int | None = None
+    """Per-camera feature size of the ResNet-10 projection (None: `hidden_dim`)."""
     state_embed_dim: int = 64
+    """Output size of the MLP over the concatenated state vectors (`observation.state`, ...)."""
     gru_layers: int = 1
+    """Number of stacked GRU layers (paper: 1)."""
     resnet_pretrained_path: str | None = None
+    """Local file with torchvision-layout ResNet-10 weights (never downloaded)."""
     freeze_image_encoder: bool = False
+    """Keep the ResNet-10 trunk frozen (paper: a frozen ImageNet ResNet-10 for peg)."""
 
+    # -- head
     action_head: str = "auto"
+    """"categorical" (discrete action index, softmax + NLL), "gaussian" (continuous actions, diagonal Gaussian NLL;
+    the action taken is the mean) or "auto" (categorical if the dataset's `action` dtype is an integer type, else
+    gaussian; resolved when the policy is built from a dataset and saved resolved)."""
     num_discrete_actions: int = 15
+    """Number of classes of the categorical head (Procgen: 15)."""
     discrete_action_selection: str = "sample"
-    min_log_std: float = -3.0
+    """"sample" from the softmax (the gen_dgrl protocol) or "argmax"."""
+    min_log_std: float = -5.0
+    """Lower clamp of the Gaussian head's log standard deviation."""
     max_log_std: float = 2.0
+    """Upper clamp of the Gaussian head's log standard deviation."""
 
+    # -- optimisation
     optimizer_lr: float = 3e-4
+    """Adam learning rate (paper: 1e-5 Procgen, 3e-4 peg)."""
     optimizer_weight_decay: float = 0.0
+    """Adam weight decay."""
     optimizer_grad_clip_norm: float = 10.0
+    """Gradient-norm clip (0 disables it)."""
     lr_decay_steps: list[int] = field(default_factory=list)
+    """Multiply the lr by `lr_decay_factor` at each listed step (paper peg: x0.5 at 10K/50K, 100K, 150K, 200K);
+    empty: constant lr."""
     lr_decay_factor: float = 0.5
+    """Factor of each step decay."""
 
-    # Frames are standardised per channel (dataset stats, or ImageNet stats under lerobot-train's default
-    # `--dataset.use_imagenet_stats=true`): raw [0, 1] inputs leave the IMPALA features so small that the GRU learns
-    # very slowly. Discrete action indices must not be rescaled; continuous peg actions are already in [-1, 1].
+    # Frames arrive in [0, 1] and the encoders handle their own input scaling; discrete action indices must not be
+    # rescaled, continuous peg actions are already in [-1, 1].
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
             "VISUAL": NormalizationMode.MEAN_STD,
