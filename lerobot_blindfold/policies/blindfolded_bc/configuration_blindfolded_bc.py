@@ -69,8 +69,9 @@ class BlindfoldedBCConfig(PreTrainedConfig):
     """Number of classes of the categorical head (Procgen: 15)."""
     discrete_action_selection: str = "sample"
     """"sample" from the softmax (the gen_dgrl protocol) or "argmax"."""
-    min_log_std: float = -5.0
-    """Lower clamp of the Gaussian head's log standard deviation."""
+    min_log_std: float = -3.0
+    """Lower clamp of the Gaussian head's log standard deviation. The floor (sigma >= 0.05 on the [-1, 1] action
+    scale) keeps the NLL from collapsing sigma on easy steps and neglecting hard ones."""
     max_log_std: float = 2.0
     """Upper clamp of the Gaussian head's log standard deviation."""
 
@@ -87,8 +88,9 @@ class BlindfoldedBCConfig(PreTrainedConfig):
     lr_decay_factor: float = 0.5
     """Factor of each step decay."""
 
-    # Frames arrive in [0, 1] and the encoders handle their own input scaling; discrete action indices must not be
-    # rescaled, continuous peg actions are already in [-1, 1].
+    # Frames are standardised per channel (dataset stats, or ImageNet stats under lerobot-train's default
+    # `--dataset.use_imagenet_stats=true`): raw [0, 1] inputs leave the IMPALA features so small that the GRU learns
+    # very slowly. Discrete action indices must not be rescaled; continuous peg actions are already in [-1, 1].
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
             "VISUAL": NormalizationMode.MEAN_STD,
