@@ -12,6 +12,12 @@ checkpoint is evaluated twice, differing only in `rollout_memory`:
 
     .venv/bin/python benchmarks/rollout_memory.py                  # ~1.5 h on 2 shared CPU cores
     .venv/bin/python benchmarks/rollout_memory.py --seeds 0 --steps 300 --eval-episodes 20
+
+or, with ``--from-experiment DIR``, skip 1-2 and take the final checkpoint of every run of a finished
+``lerobot-blindfold-experiment`` (every arm and seed), evaluated with that experiment's own suites and settings:
+its "episode" rows then reproduce the experiment's table, and its "window" rows are the alternative.
+
+    .venv/bin/python benchmarks/rollout_memory.py --from-experiment outputs/experiments/maze-quick
 """
 
 from __future__ import annotations
@@ -77,6 +83,20 @@ def with_memory(ckpt: Path, memory: str, out: Path) -> Path:
     return target
 
 
+def experiment_checkpoints(exp: Path) -> tuple[dict[str, Any], list[tuple[str, int, Path]]]:
+    """A finished experiment's settings and its final checkpoints as (arm, seed, path)."""
+    config = json.loads((exp / "config.json").read_text())
+    found = []
+    for run in sorted((exp / "runs").glob("*/seed*")):
+        steps = {int(d.name): d / "pretrained_model" for d in (run / "checkpoints").glob("[0-9]*")
+                 if (d / "pretrained_model").is_dir()}
+        if steps and max(steps) >= config["steps"]:
+            found.append((run.parent.name, int(run.name[4:]), steps[max(steps)]))
+    if not found:
+        raise SystemExit(f"error: {exp} holds no finished training runs (runs/<arm>/seed<N> with step {config['steps']})")
+    return config, found
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", type=Path, default=REPO / "outputs" / "benchmarks" / "rollout_memory")
@@ -92,6 +112,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--eval-seed", type=int, default=1000)
+    p.add_argument("--from-experiment", type=Path, default=None,
+                   help="evaluate the final checkpoints of this experiment output folder instead of training")
     args = p.parse_args(argv)
 
     import torch
@@ -100,37 +122,53 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from lerobot_blindfold.experiments.evaluate import evaluate_checkpoint
 
     t0 = time.perf_counter()
-    data = args.out / "data" / "maze_bf"
-    record(data, args.levels, args.per_level)
-    info = json.loads((data / "meta" / "info.json").read_text())
-    env_cfg = BlindfoldMazeEnv(train_levels=args.levels, unseen_levels=args.unseen)
+    if args.from_experiment:
+        config, checkpoints = experiment_checkpoints(args.from_experiment)
+        if config["game"] != "maze":
+            raise SystemExit(f"error: {args.from_experiment} is a {config['game']!r} experiment; this benchmark is for maze")
+        args.unseen, args.eval_episodes, args.eval_seed = config["unseen_levels"], config["eval_episodes"], config["eval_seed"]
+        env_cfg = BlindfoldMazeEnv(train_levels=config["train_levels"], unseen_levels=config["unseen_levels"],
+                                   distribution_mode=config["distribution_mode"])
+        dataset = {"from_experiment": str(args.from_experiment)}
+        args.out = args.out / args.from_experiment.name
+    else:
+        data = args.out / "data" / "maze_bf"
+        record(data, args.levels, args.per_level)
+        info = json.loads((data / "meta" / "info.json").read_text())
+        env_cfg = BlindfoldMazeEnv(train_levels=args.levels, unseen_levels=args.unseen)
+        checkpoints = [("blindfolded", seed, train(data, args.out / "runs" / f"seed{seed}", seed, args))
+                       for seed in args.seeds]
+        dataset = {"episodes": info["total_episodes"], "frames": info["total_frames"]}
     rows: list[dict[str, Any]] = []
-    for seed in args.seeds:
-        ckpt = train(data, args.out / "runs" / f"seed{seed}", seed, args)
+    for arm, seed, ckpt in checkpoints:
         for memory in MEMORIES:
             torch.manual_seed(seed)
-            suites = evaluate_checkpoint(with_memory(ckpt, memory, args.out / "ckpt_variants"), env_cfg,
-                                         args.eval_episodes, min(50, args.eval_episodes), args.eval_seed)
-            row = {"seed": seed, "memory": memory} | {s: suites[s]["success"] for s in suites}
+            variant = with_memory(ckpt, memory, args.out / "ckpt_variants" / arm)
+            suites = evaluate_checkpoint(variant, env_cfg, args.eval_episodes, min(50, args.eval_episodes),
+                                         args.eval_seed)
+            row = {"arm": arm, "seed": seed, "memory": memory} | {s: suites[s]["success"] for s in suites}
             rows.append(row)
             print(json.dumps(row), flush=True)
-    summary = {}
-    for memory in MEMORIES:
-        summary[memory] = {}
-        for suite in ("train_levels", "unseen_levels"):
-            vals = [r[suite] for r in rows if r["memory"] == memory]
-            summary[memory][suite] = {"mean": statistics.mean(vals),
-                                      "std": statistics.stdev(vals) if len(vals) > 1 else 0.0}
-    result = {"dataset": {"episodes": info["total_episodes"], "frames": info["total_frames"]},
-              "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}, "rows": rows,
-              "summary": summary, "wall_s": round(time.perf_counter() - t0)}
+    summary: dict[str, Any] = {}
+    for arm in dict.fromkeys(r["arm"] for r in rows):
+        for memory in MEMORIES:
+            picked = [r for r in rows if r["arm"] == arm and r["memory"] == memory]
+            summary[f"{arm}/{memory}"] = {
+                suite: {"mean": statistics.mean(r[suite] for r in picked),
+                        "std": statistics.stdev(r[suite] for r in picked) if len(picked) > 1 else 0.0}
+                for suite in ("train_levels", "unseen_levels")
+            }
+    result = {"dataset": dataset, "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
+              "rows": rows, "summary": summary, "wall_s": round(time.perf_counter() - t0)}
+    args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(result, indent=2))
-    print("\n| rollout_memory | train_levels success | unseen_levels success |\n|---|---|---|")
-    for memory in MEMORIES:
-        s = summary[memory]
-        print(f"| {memory} | {s['train_levels']['mean']:.3f} ± {s['train_levels']['std']:.3f} "
+    print("\n| demonstrations | rollout_memory | train_levels success | unseen_levels success |\n|---|---|---|---|")
+    for key, s in summary.items():
+        arm, memory = key.split("/")
+        print(f"| {arm} | {memory} | {s['train_levels']['mean']:.3f} ± {s['train_levels']['std']:.3f} "
               f"| {s['unseen_levels']['mean']:.3f} ± {s['unseen_levels']['std']:.3f} |")
-    print(f"\n{len(args.seeds)} seeds x {args.eval_episodes} episodes per suite; wall {result['wall_s']} s")
+    seeds = len({(r["arm"], r["seed"]) for r in rows}) // max(1, len({r["arm"] for r in rows}))
+    print(f"\n{seeds} seeds x {args.eval_episodes} episodes per suite; wall {result['wall_s']} s")
     return result
 
 

@@ -1,9 +1,12 @@
-"""``lerobot-blindfold-metrics``: the paper's exploration table for recorded game datasets.
+"""``lerobot-blindfold-metrics``: the paper's exploration table for recorded datasets.
 
-Per dataset (one expert each): mean +- std of steps per episode, map coverage (distinct visited accessible
-cells / all accessible cells of the level) and state-visitation entropy (bits) of the visited-cell
-distribution. The agent's cells are recovered by replaying each episode's actions on its level, which the
-envs make exact (same level seed, same actions, same states).
+Per dataset (one expert each): mean +- std of steps per episode, coverage and state-visitation entropy (bits).
+
+* Maze and heist: coverage = distinct visited accessible cells / all accessible cells of the level, entropy of
+  the visited-cell distribution. The agent's cells are recovered by replaying each episode's actions on its
+  level, which the envs make exact (same level seed, same actions, same states).
+* Peg (paper Tables 4 and 5): coverage = rotation about z travelled / 2 pi, entropy of a 20-bin histogram of
+  the peg's yaw, both from the recorded TCP quaternions.
 
     lerobot-blindfold-metrics data/maze_informed data/maze_blindfolded
 """
@@ -41,15 +44,59 @@ def replay_cells(env: MazeEnv | HeistEnv, level: int, actions: np.ndarray) -> tu
     return cells, accessible
 
 
-def dataset_metrics(root: Path) -> dict[str, Any]:
-    """Metrics of every episode of a lerobot-blindfold game dataset, and their summary."""
+YAW_BINS = 20  # the paper's histogram of rotation angles
+
+
+def yaw_metrics(quats_wxyz: np.ndarray) -> dict[str, float]:
+    """Peg exploration of one episode from its TCP quaternions (T, 4): yaw travelled / 2 pi, yaw entropy (bits)."""
+    w, x, y, z = np.asarray(quats_wxyz, dtype=np.float64).T
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    steps = np.angle(np.exp(1j * np.diff(yaw)))  # wrapped to (-pi, pi]: a step never turns more than that
+    counts, _ = np.histogram(yaw, bins=YAW_BINS, range=(-np.pi, np.pi))
+    p = counts[counts > 0] / counts.sum()
+    return {"coverage": float(np.abs(steps).sum() / (2 * np.pi)), "entropy": float(-(p * np.log2(p)).sum())}
+
+
+def _peg_rows(root: Path) -> list[dict[str, Any]]:
     import pyarrow.parquet as pq
 
+    table = pq.read_table(sorted((root / "data").rglob("*.parquet")),
+                          columns=["episode_index", "observation.state"]).to_pandas()
+    rows = []
+    for ep, frame in table.groupby("episode_index", sort=True):
+        state = np.stack(frame["observation.state"].to_numpy())
+        rows.append({"episode_index": int(ep), "steps": len(state), **yaw_metrics(state[:, 3:7])})
+    return rows
+
+
+def dataset_metrics(root: Path) -> dict[str, Any]:
+    """Metrics of every episode of a lerobot-blindfold dataset, and their summary."""
     meta = json.loads((root / "meta" / "blindfold.json").read_text())
     env_meta = meta["env"]
     game = env_meta["game"]
-    if game not in ("maze", "heist"):
-        raise ValueError(f"{root} holds a {game!r} dataset; exploration metrics here are for maze and heist")
+    if game not in ("maze", "heist", "peg"):
+        raise ValueError(f"{root} holds a {game!r} dataset; exploration metrics are for maze, heist and peg")
+    rows = _peg_rows(root) if game == "peg" else _game_rows(root, env_meta)
+    summary = {
+        key: (float(np.mean([r[key] for r in rows])), float(np.std([r[key] for r in rows])))
+        for key in ("steps", "coverage", "entropy")
+    }
+    return {
+        "root": str(root),
+        "game": game,
+        "expert": meta["expert"]["type"],
+        "blindfold": meta["blindfold"]["type"],
+        "episodes": len(rows),
+        "success": float(np.mean([ep["success"] for ep in meta["episodes"]])) if meta["episodes"] else float("nan"),
+        "summary": summary,
+        "per_episode": rows,
+    }
+
+
+def _game_rows(root: Path, env_meta: dict[str, Any]) -> list[dict[str, Any]]:
+    import pyarrow.parquet as pq
+
+    game = env_meta["game"]
     env_cls = MazeEnv if game == "maze" else HeistEnv
     env = env_cls(distribution_mode=env_meta["distribution_mode"], use_backgrounds=env_meta["use_backgrounds"])
     table = pq.read_table(sorted((root / "data").rglob("*.parquet")),
@@ -61,19 +108,7 @@ def dataset_metrics(root: Path) -> dict[str, Any]:
             actions = np.asarray(REDUCED_ACTIONS[game])[actions]
         cells, accessible = replay_cells(env, int(frame["level_seed"].iloc[0]), actions)
         rows.append({"episode_index": int(ep), "steps": len(actions), **visitation(cells, accessible)})
-    summary = {
-        key: (float(np.mean([r[key] for r in rows])), float(np.std([r[key] for r in rows])))
-        for key in ("steps", "coverage", "entropy")
-    }
-    return {
-        "root": str(root),
-        "expert": meta["expert"]["type"],
-        "blindfold": meta["blindfold"]["type"],
-        "episodes": len(rows),
-        "success": float(np.mean([ep["success"] for ep in meta["episodes"]])) if meta["episodes"] else float("nan"),
-        "summary": summary,
-        "per_episode": rows,
-    }
+    return rows
 
 
 def markdown_table(results: list[dict[str, Any]]) -> str:

@@ -77,6 +77,56 @@ def test_bad_settings_raise_clear_errors(kwargs, message) -> None:
         ExperimentConfig(**kwargs)
 
 
+@pytest.mark.slow
+def test_tiny_peg_experiment_end_to_end(tmp_path) -> None:
+    """peg-tiny: both peg experts record, lerobot-train fits the camera+state GRU with its Gaussian head, and the
+    evaluation reports success per shape on the training and the unseen shapes."""
+    out = tmp_path / "peg"
+    run_experiment(["--preset=peg-tiny", f"--output_dir={out}"])
+    saved = json.loads((out / "results.json").read_text())
+    assert saved["suites"] == ["train_shapes", "unseen_shapes"]
+    informed, blind = saved["arms"]["informed"], saved["arms"]["blindfolded"]
+    assert informed["demonstrations"] == blind["demonstrations"] == 2  # one shape x 2 demonstrations
+    assert informed["demo_success"] == blind["demo_success"] == 1.0
+    # Feeling for the yaw turns the peg further, and for longer, than reading it (the paper's Tables 1, 4).
+    assert blind["exploration"]["steps"][0] > informed["exploration"]["steps"][0]
+    assert blind["exploration"]["coverage"][0] > informed["exploration"]["coverage"][0]
+    meta = json.loads((out / "data" / "blindfolded" / "meta" / "blindfold.json").read_text())
+    assert meta["blindfold"]["type"] == "hole_mask" and meta["expert"]["type"] == "blindfolded"
+    info = json.loads((out / "data" / "blindfolded" / "meta" / "info.json").read_text())
+    assert info["features"]["observation.images.wrist_1"]["shape"] == [64, 64, 3]
+    policy = json.loads((out / "runs" / "blindfolded" / "seed0" / "checkpoints" / "last" / "pretrained_model"
+                         / "config.json").read_text())
+    assert policy["type"] == "blindfolded_bc" and policy["image_encoder"] == "resnet10"
+    assert policy["action_head"] == "gaussian"  # resolved from the dataset's float actions
+    for arm in (informed, blind):
+        assert arm["final_per_shape"] == {"train_shapes": {"square": pytest.approx(arm["final_scores"]
+                                          ["train_shapes"][0] / 100)}, "unseen_shapes": {"circle": pytest.approx(
+                                          arm["final_scores"]["unseen_shapes"][0] / 100)}}
+        for suite in saved["suites"]:
+            assert len(arm["final_episode_successes"][suite]) == 2  # 1 seed x 2 attempts x 1 shape
+    table = (out / "results.md").read_text()
+    assert "train shapes square; unseen shapes circle" in table and "| arm | square | circle* |" in table
+
+
+def test_peg_arms_and_presets() -> None:
+    assert Arm.parse("noise@170") == Arm("noise@170", "blindfolded", noise=170)
+    noise = parse_args(["--preset=peg-noise"])
+    assert noise.game == "peg" and noise.suites == ("train_shapes", "unseen_shapes")
+    assert [a.noise for a in noise.arm_specs] == [None, 100, 170, 200]
+    for k in (2, 3, 4, 5):
+        cfg = parse_args([f"--preset=peg-k{k}"])
+        assert len(cfg.train_shapes.split(",")) == k and cfg.unseen_shapes == "rest"
+    for argv, message in [
+        (["--preset=peg-tiny", "--arms=[blindfolded@0.1]"], "for peg use blindfolded or noise@<P>"),
+        (["--preset=maze-quick", "--arms=[noise@100]"], "is for game=peg"),
+        (["--preset=peg-tiny", "--unseen_shapes=square,star"], r"overlap in \['square'\]"),
+        (["--preset=peg-tiny", "--arms=[noise@300]"], "integer in 0..255"),
+    ]:
+        with pytest.raises(SystemExit, match=message):
+            parse_args(argv)
+
+
 def test_arm_names() -> None:
     assert Arm.parse("blindfolded@0.1") == Arm("blindfolded@0.1", "blindfolded", radius=0.1)
     with pytest.raises(ValueError, match="positive number"):

@@ -39,3 +39,17 @@ def test_metrics_table_from_recorded_datasets(tmp_path, capsys) -> None:
     assert blind["summary"]["coverage"][0] > informed["summary"]["coverage"][0]
     assert all(0 < r["coverage"] <= 1 for r in blind["per_episode"])
     assert informed["success"] == blind["success"] == 1.0
+
+
+def test_peg_yaw_metrics_wrap_and_histogram() -> None:
+    from lerobot_blindfold.metrics import yaw_metrics
+
+    yaws = np.array([0.0, 0.5, -0.5, 2.5, 3.1, -3.1])  # the last step crosses +-pi: 0.083 rad, not 6.2
+    # A gripper pointing down (180 deg about x), then turned by yaw about world z: q = Rz(yaw) * Rx(pi).
+    quats = np.stack([np.zeros_like(yaws), np.cos(yaws / 2), np.sin(yaws / 2), np.zeros_like(yaws)], axis=1)
+    m = yaw_metrics(quats)
+    travelled = 0.5 + 1.0 + 3.0 + 0.6 + (2 * np.pi - 6.2)
+    assert np.isclose(m["coverage"], travelled / (2 * np.pi))
+    assert np.isclose(m["entropy"], np.log2(6))  # six yaws, six different bins of 20
+    still = yaw_metrics(np.tile([1.0, 0.0, 0.0, 0.0], (10, 1)))
+    assert still == {"coverage": 0.0, "entropy": 0.0}

@@ -9,6 +9,11 @@ and unseen levels. Arms are written as strings:
 - ``blindfolded@0.1``: the same with the disc radius 0.1 of the frame width;
 - ``informed-ext``: the informed expert with as many demonstrations as give the blindfolded arm's total steps
   (the paper's pi_BC-ext).
+
+For ``game=peg`` the blindfolded expert works behind the hole mask (it must find the hole's yaw by feel), and
+``noise@P`` is the noise study's arm: the blindfolded expert behind the hole mask plus per-pixel noise U[0, P].
+Our scripted operator locates the hole from the painted disc, so it needs the mask under the noise; the
+paper's P = 0 row (an unmasked operator) is the ``informed`` arm.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ class Arm:
     expert: str  # "informed" | "blindfolded"
     radius: float | None = None  # local-view radius (fraction of the width); None: the game's default
     extended: bool = False  # informed-ext: match the blindfolded arm's total steps
+    noise: int | None = None  # peg: the noise blindfold's P on top of the hole mask
 
     @classmethod
     def parse(cls, text: str) -> Arm:
@@ -43,8 +49,13 @@ class Arm:
             if radius <= 0:
                 raise ValueError(f"arm {text!r}: the radius after '@' must be a positive number (e.g. blindfolded@0.1)")
             return cls(text, "blindfolded", radius=radius)
+        if text.startswith("noise@"):
+            p = text.split("@", 1)[1]
+            if not p.isdigit() or not 0 <= int(p) <= 255:
+                raise ValueError(f"arm {text!r}: the noise after '@' must be an integer in 0..255 (e.g. noise@100)")
+            return cls(text, "blindfolded", noise=int(p))
         raise ValueError(
-            f"unknown arm {text!r}; valid: informed, informed-ext, blindfolded, blindfolded@<radius>"
+            f"unknown arm {text!r}; valid: informed, informed-ext, blindfolded, blindfolded@<radius>, noise@<P>"
         )
 
 
@@ -55,17 +66,23 @@ class ExperimentConfig:
     output_dir: str | None = None
     """Where everything goes (default outputs/experiments/<preset>); re-running resumes from it."""
     game: str = "maze"
-    """'maze' or 'heist'."""
+    """'maze', 'heist' or 'peg'."""
     distribution_mode: str = "easy"
     """Procgen difficulty."""
     train_levels: str = "0:100"
     """Levels the experts demonstrate and the policies train on ('lo:hi')."""
     unseen_levels: str = "1000:max"
-    """Levels for the unseen-levels suite ('lo:hi' or 'lo:'); never overlapping the training levels."""
+    """Levels for the unseen-levels suite ('lo:hi' or 'lo:max'); never overlapping the training levels."""
+    train_shapes: str = "hexagon,star,square,plus,triangle"
+    """Peg: shapes demonstrated and trained on (comma-separated)."""
+    unseen_shapes: str = "rest"
+    """Peg: shapes of the unseen suite ("rest": every other shape); never overlapping the training shapes."""
+    image_size: int = 128
+    """Peg: side of the wrist images (px), recorded and evaluated."""
     arms: list[str] = field(default_factory=lambda: ["informed", "blindfolded"])
     """Demonstration conditions to compare (see the module docstring)."""
     episodes_per_level: int = 4
-    """Demonstrations per training level and arm (the paper: 20)."""
+    """Demonstrations per training level and arm (the paper: 20); for peg, per training shape (the paper: 400)."""
     keep_failed: bool = False
     """Keep demonstrations that time out (the paper keeps successes only)."""
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
@@ -84,10 +101,16 @@ class ExperimentConfig:
     """IMPALA stage channels (the paper: 16, 32, 32)."""
     lr: float = 5e-4
     """Adam learning rate (the paper: 1e-5 with far more steps)."""
+    image_encoder: str = "auto"
+    """'impala', 'resnet10' or 'auto' (impala for frames under 96 px, the games; resnet10 for peg's cameras)."""
+    resnet_pretrained_path: str | None = None
+    """Peg: a local ResNet-10 weights file for the camera encoder (never downloaded); None: train from scratch."""
+    freeze_image_encoder: bool = False
+    """Peg: keep the camera encoder's weights fixed (the paper: a frozen pretrained ResNet-10)."""
     rollout_memory: str = "episode"
     """'episode' carries the GRU state through an episode; 'window' re-runs the last `history` steps."""
     eval_episodes: int = 50
-    """Episodes per suite and checkpoint (each its own level)."""
+    """Episodes per suite and checkpoint, each its own level; for peg, per shape (the paper: 24)."""
     eval_batch_size: int = 50
     """Envs stepped together during evaluation."""
     eval_seed: int = 1000
@@ -100,10 +123,20 @@ class ExperimentConfig:
     """Training/evaluation workers side by side, one core each."""
 
     def __post_init__(self) -> None:
-        if self.game not in ("maze", "heist"):
-            raise ValueError(f"game={self.game!r} is not valid; choose one of ['maze', 'heist']")
-        check_disjoint(LevelRange.parse(self.train_levels), LevelRange.parse(self.unseen_levels))
+        if self.game not in GAMES:
+            raise ValueError(f"game={self.game!r} is not valid; choose one of {list(GAMES)}")
+        if self.game == "peg":
+            from lerobot_blindfold.envs.peg_config import BlindfoldPegEnv
+
+            BlindfoldPegEnv(train_shapes=self.train_shapes, unseen_shapes=self.unseen_shapes)  # checks both lists
+        else:
+            check_disjoint(LevelRange.parse(self.train_levels), LevelRange.parse(self.unseen_levels))
         self.arm_specs = [Arm.parse(a) for a in self.arms]
+        for arm in self.arm_specs:
+            if arm.noise is not None and self.game != "peg":
+                raise ValueError(f"arm {arm.name!r} is for game=peg; for {self.game} use blindfolded@<radius>")
+            if arm.radius is not None and self.game == "peg":
+                raise ValueError(f"arm {arm.name!r} is for maze/heist; for peg use blindfolded or noise@<P>")
         if len({a.name for a in self.arm_specs}) != len(self.arm_specs):
             raise ValueError(f"arms {self.arms} repeat a name")
         if any(a.extended for a in self.arm_specs) and not any(a.name == "blindfolded" for a in self.arm_specs):
@@ -111,10 +144,39 @@ class ExperimentConfig:
         for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "history", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
+        if self.image_encoder not in ("auto", "impala", "resnet10"):
+            raise ValueError(f"image_encoder={self.image_encoder!r} is not valid; choose 'auto', 'impala' or 'resnet10'")
+        if self.rollout_memory not in ("episode", "window"):
+            raise ValueError(f"rollout_memory={self.rollout_memory!r} is not valid; choose 'episode' or 'window'")
         if self.parallel < 1:
             raise ValueError(f"parallel={self.parallel} must be >= 1")
         if not self.seeds:
             raise ValueError("seeds must list at least one training seed")
+
+    @property
+    def suites(self) -> tuple[str, str]:
+        """The evaluation suites' names: training and unseen levels (maze, heist) or shapes (peg)."""
+        return ("train_shapes", "unseen_shapes") if self.game == "peg" else ("train_levels", "unseen_levels")
+
+
+GAMES = ("maze", "heist", "peg")
+
+
+def _peg_split(k: int) -> list[str]:
+    """peg-k<k>: train on the first k of the paper's five training shapes, test on the other shapes."""
+    from lerobot_blindfold.peg.shapes import TRAIN_SHAPES
+
+    return [f"--train_shapes={','.join(TRAIN_SHAPES[:k])}", "--unseen_shapes=rest"]
+
+
+# The paper's peg protocol (400 demonstrations per training shape and expert, 24 attempts per shape, a GRU of
+# 1024 over a ResNet-10 of both wrist cameras and an MLP of the state, Gaussian head): a GPU job. The paper's
+# batch of 1024 is of single transitions; ours are 32-step windows, so 64 of them hold 2048 transitions.
+PEG_PAPER = [
+    "--game=peg", "--arms=[informed,blindfolded]", "--episodes_per_level=400", "--seeds=[0,1,2]",
+    "--steps=20000", "--eval_points=5", "--batch_size=64", "--history=32", "--hidden_dim=1024", "--lr=3e-4",
+    "--eval_episodes=24", "--eval_batch_size=24", "--device=cuda", "--num_workers=8",
+]
 
 
 # Each preset is the list of flags it stands for; flags given on the command line come after and win.
@@ -123,8 +185,8 @@ PRESETS: dict[str, list[str]] = {
     "maze-quick": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
         "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=300", "--eval_points=2", "--batch_size=16",
-        "--history=8", "--hidden_dim=128", "--impala_channels=[16,32,32]", "--lr=1e-3", "--eval_episodes=40",
-        "--eval_batch_size=40",
+        "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=60",
+        "--eval_batch_size=60",
     ],
     # A few minutes: the end-to-end test's preset.
     "maze-tiny": [
@@ -152,6 +214,19 @@ PRESETS: dict[str, list[str]] = {
         "--arms=[informed,informed-ext,blindfolded]", "--episodes_per_level=20", "--seeds=[0,1,2,3,4]",
         "--steps=20000", "--eval_points=8", "--batch_size=256", "--history=32", "--hidden_dim=1024",
         "--lr=1e-5", "--eval_episodes=100", "--device=cuda", "--num_workers=8",
+    ],
+    # Peg: train on k shapes, test on the rest (paper Figs. 6 and 8).
+    **{f"peg-k{k}": [*PEG_PAPER, *_peg_split(k)] for k in (2, 3, 4, 5)},
+    # Peg noise study (paper Table 2): train square, star; test plus, ellipse; 400 demonstrations per P level.
+    "peg-noise": [
+        *PEG_PAPER, "--train_shapes=square,star", "--unseen_shapes=plus,ellipse",
+        "--arms=[informed,noise@100,noise@170,noise@200]", "--episodes_per_level=200",
+    ],
+    # A few minutes on a CPU: the peg end-to-end test's preset (small images, short episodes, few steps).
+    "peg-tiny": [
+        "--game=peg", "--train_shapes=square", "--unseen_shapes=circle", "--image_size=64", "--image_encoder=resnet10",
+        "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]", "--steps=6", "--eval_points=1",
+        "--batch_size=2", "--history=4", "--hidden_dim=16", "--lr=1e-3", "--eval_episodes=2", "--eval_batch_size=2",
     ],
     # Beyond the paper: blindfold strength from none (a disc wider than the frame) to very small.
     "sweep-radius": [

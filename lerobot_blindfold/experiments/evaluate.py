@@ -13,10 +13,21 @@ from typing import Any
 import torch
 
 
+def suite_shapes(env_cfg: Any) -> dict[str, tuple[str, ...]]:
+    """Peg suites' shapes in the order their episodes play them (empty for the games, whose suites are levels)."""
+    if getattr(env_cfg, "type", None) != "blindfold_peg":
+        return {}
+    return {"train_shapes": env_cfg.train_shape_list, "unseen_shapes": env_cfg.unseen_shape_list}
+
+
 def evaluate_checkpoint(
     checkpoint: Path, env_cfg: Any, n_episodes: int, batch_size: int, seed: int, device: str = "cpu"
 ) -> dict[str, Any]:
-    """Per-suite score (mean return), success rate and per-episode successes of one checkpoint."""
+    """Per-suite score (mean return), success rate and per-episode successes of one checkpoint.
+
+    For the peg env ``n_episodes`` counts per shape: a suite of k shapes plays k * n_episodes episodes (episode
+    j plays shape (seed + j) % k, so each shape equally often) and also reports its success rate per shape.
+    """
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.envs.factory import make_env, make_env_pre_post_processors
     from lerobot.envs.utils import close_envs
@@ -30,7 +41,9 @@ def evaluate_checkpoint(
     policy_cfg = PreTrainedConfig.from_pretrained(checkpoint)
     policy_cfg.pretrained_path = Path(checkpoint)
     policy_cfg.device = device
-    envs = make_env(env_cfg, n_envs=min(batch_size, n_episodes), use_async_envs=False)
+    shapes = suite_shapes(env_cfg)
+    per_shape = n_episodes if shapes else 1
+    envs = make_env(env_cfg, n_envs=min(batch_size, n_episodes * per_shape), use_async_envs=False)
     policy = make_policy(cfg=policy_cfg, env_cfg=env_cfg)
     policy.eval()
     preprocessor, postprocessor = make_pre_post_processors(
@@ -38,24 +51,32 @@ def evaluate_checkpoint(
         preprocessor_overrides={"device_processor": {"device": device}},
     )
     env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
-    with torch.no_grad():
-        info = eval_policy_all(
-            envs=envs, policy=policy, env_preprocessor=env_pre, env_postprocessor=env_post,
-            preprocessor=preprocessor, postprocessor=postprocessor, n_episodes=n_episodes,
-            max_episodes_rendered=0, start_seed=seed,
-        )
-    close_envs(envs)
     suites = {}
-    for suite in envs:
+    for suite, tasks in envs.items():  # one suite at a time: peg suites differ in length
+        n = n_episodes * len(shapes[suite]) if shapes else n_episodes
+        with torch.no_grad():
+            info = eval_policy_all(
+                envs={suite: tasks}, policy=policy, env_preprocessor=env_pre, env_postprocessor=env_post,
+                preprocessor=preprocessor, postprocessor=postprocessor, n_episodes=n,
+                max_episodes_rendered=0, start_seed=seed,
+            )
         agg = info["per_group"][suite]
-        per_task = [t for t in info.get("per_task", []) if t.get("task_group") == suite]
-        successes = [bool(s) for t in per_task for s in t.get("metrics", {}).get("successes", [])]
+        successes = [bool(s) for t in info.get("per_task", []) if t.get("task_group") == suite
+                     for s in t.get("metrics", {}).get("successes", [])]
         suites[suite] = {
             "score": float(agg["avg_sum_reward"]),
             "success": float(agg["pc_success"]) / 100.0,
-            "n_episodes": int(agg.get("n_episodes", n_episodes)),
+            "n_episodes": int(agg.get("n_episodes", n)),
             "successes": successes,
         }
+        if shapes:  # episode j (seed + j) played shape (seed + j) % k
+            k = len(shapes[suite])
+            suites[suite]["per_shape"] = {
+                shape: float(sum(s for j, s in enumerate(successes) if (seed + j) % k == i))
+                / max(1, sum(1 for j in range(len(successes)) if (seed + j) % k == i))
+                for i, shape in enumerate(shapes[suite])
+            }
+    close_envs(envs)
     return suites
 
 
@@ -64,25 +85,28 @@ def main(argv: list[str] | None = None) -> None:
     import argparse
     import json
 
-    from lerobot_blindfold.envs.procgen_configs import BlindfoldHeistEnv, BlindfoldMazeEnv
+    from lerobot.envs.configs import EnvConfig
 
-    ap = argparse.ArgumentParser(description="Evaluate a blindfolded_bc checkpoint on train/unseen level suites")
+    import lerobot_blindfold.envs.configs  # noqa: F401  (registers the env types)
+
+    ap = argparse.ArgumentParser(description="Evaluate a blindfolded_bc checkpoint on an env config's suites")
     ap.add_argument("checkpoint", type=Path)
     ap.add_argument("out", type=Path, help="where to write the per-suite results (JSON)")
-    ap.add_argument("--game", choices=["maze", "heist"], default="maze")
-    ap.add_argument("--distribution-mode", default="easy")
-    ap.add_argument("--train-levels", default="0:200")
-    ap.add_argument("--unseen-levels", default="250:max")
-    ap.add_argument("--episodes", type=int, default=50)
+    ap.add_argument("--env-json", required=True,
+                    help='the env config as JSON, e.g. \'{"type": "blindfold_maze", "train_levels": "0:100"}\'')
+    ap.add_argument("--episodes", type=int, default=50, help="per suite (peg: per shape)")
     ap.add_argument("--batch-size", type=int, default=50)
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
-    cls = BlindfoldMazeEnv if args.game == "maze" else BlindfoldHeistEnv
-    env_cfg = cls(train_levels=args.train_levels, unseen_levels=args.unseen_levels,
-                  distribution_mode=args.distribution_mode)
+    fields = json.loads(args.env_json)
+    env_type = fields.pop("type", None)
+    choices = sorted(EnvConfig.get_known_choices())
+    if env_type not in choices:
+        raise SystemExit(f"error: env type {env_type!r} is not valid; choose one of {choices}")
+    env_cfg = EnvConfig.get_choice_class(env_type)(**fields)
     result = evaluate_checkpoint(args.checkpoint, env_cfg, args.episodes, args.batch_size, args.seed, args.device)
     tmp = args.out.with_suffix(".tmp")
     tmp.parent.mkdir(parents=True, exist_ok=True)

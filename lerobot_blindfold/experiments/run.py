@@ -4,7 +4,7 @@
 
 1. record demonstrations per arm with the project's recorder (informed / blindfolded scripted experts);
 2. train ``blindfolded_bc`` on each arm with identical settings through the real ``lerobot-train``, per seed;
-3. evaluate every saved checkpoint on the ``train_levels`` and ``unseen_levels`` suites with lerobot-eval's
+3. evaluate every saved checkpoint on the training and unseen suites (levels; shapes for peg) with lerobot-eval's
    own code path (``make_env``, ``make_policy``, ``eval_policy_all``);
 4. write ``results.json``, ``results.md`` (mean +- std over seeds) and PNG plots, and print the table.
 
@@ -27,8 +27,8 @@ from typing import Any
 
 import draccus
 
-from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoBlindfoldConfig
-from lerobot_blindfold.envs.procgen_configs import BlindfoldHeistEnv, BlindfoldMazeEnv
+from lerobot_blindfold.blindfolds.config import BlindfoldConfig, HoleMaskConfig, LocalViewConfig, NoBlindfoldConfig
+from lerobot_blindfold.envs.configs import BlindfoldHeistEnv, BlindfoldMazeEnv, BlindfoldPegEnv
 from lerobot_blindfold.experiments.config import PRESETS, Arm, ExperimentConfig
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
@@ -44,7 +44,12 @@ def parse_args(argv: list[str]) -> ExperimentConfig:
             preset = arg.split("=", 1)[1]
     if preset not in PRESETS:
         raise SystemExit(f"error: --preset={preset!r} is not valid; choose one of {sorted(PRESETS)}")
-    return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *PRESETS[preset], *argv])
+    try:
+        return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *PRESETS[preset], *argv])
+    except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
+        if isinstance(err.__cause__, ValueError):
+            raise SystemExit(f"error: {err.__cause__}") from None
+        raise
 
 
 class Experiment:
@@ -55,20 +60,23 @@ class Experiment:
         self.timings: dict[str, float] = {}
 
     # -- 1. demonstrations --------------------------------------------------------------------------
-    def env_config(self, train_levels: str | None = None) -> BlindfoldMazeEnv | BlindfoldHeistEnv:
-        cls = BlindfoldMazeEnv if self.cfg.game == "maze" else BlindfoldHeistEnv
-        return cls(
-            train_levels=train_levels or self.cfg.train_levels,
-            unseen_levels=self.cfg.unseen_levels,
-            distribution_mode=self.cfg.distribution_mode,
-        )
+    def env_config(self) -> BlindfoldMazeEnv | BlindfoldHeistEnv | BlindfoldPegEnv:
+        return env_config(self.cfg)
 
     def dataset_dir(self, arm: Arm) -> Path:
-        return self.out / "data" / arm.name.replace("@", "_r")
+        return self.out / "data" / arm.name.replace("@", "_n" if arm.noise is not None else "_r")
+
+    def blindfold(self, arm: Arm) -> BlindfoldConfig:
+        """What the arm's expert is shown: nothing hidden (informed), the local view or the hole mask (+ noise)."""
+        if arm.expert == "informed":
+            return NoBlindfoldConfig()
+        if self.cfg.game == "peg":
+            return HoleMaskConfig(max_noise=arm.noise or 0)
+        return LocalViewConfig(radius=arm.radius)
 
     def record(self, arm: Arm, episodes_per_level: int) -> Path:
         root = self.dataset_dir(arm)
-        blindfold = LocalViewConfig(radius=arm.radius) if arm.expert == "blindfolded" else NoBlindfoldConfig()
+        blindfold = self.blindfold(arm)
         expert = BlindfoldedExpertConfig() if arm.expert == "blindfolded" else InformedExpertConfig()
         cfg = RecordConfig(
             env=self.env_config(), expert=expert, blindfold=blindfold,
@@ -119,6 +127,9 @@ class Experiment:
             f"--policy.history={c.history}", f"--policy.hidden_dim={c.hidden_dim}",
             f"--policy.impala_channels=[{','.join(map(str, c.impala_channels))}]",
             f"--policy.optimizer_lr={c.lr}", f"--policy.rollout_memory={c.rollout_memory}",
+            f"--policy.image_encoder={c.image_encoder}",
+            f"--policy.freeze_image_encoder={str(c.freeze_image_encoder).lower()}",
+            *([f"--policy.resnet_pretrained_path={c.resnet_pretrained_path}"] if c.resnet_pretrained_path else []),
             f"--batch_size={c.batch_size}", f"--steps={c.steps}", f"--save_freq={self.save_freq()}",
             f"--log_freq={max(1, self.save_freq() // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
             "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={run}",
@@ -151,9 +162,9 @@ class Experiment:
             c = self.cfg
             cmd = [
                 sys.executable, "-m", "lerobot_blindfold.experiments.evaluate", str(checkpoint), str(cache),
-                f"--game={c.game}", f"--distribution-mode={c.distribution_mode}", f"--train-levels={c.train_levels}",
-                f"--unseen-levels={c.unseen_levels}", f"--episodes={c.eval_episodes}",
-                f"--batch-size={c.eval_batch_size}", f"--seed={c.eval_seed}", f"--device={c.device}",
+                f"--env-json={json.dumps(env_fields(self.env_config()))}",
+                f"--episodes={c.eval_episodes}", f"--batch-size={c.eval_batch_size}", f"--seed={c.eval_seed}",
+                f"--device={c.device}",
             ]
             log_path = cache.with_suffix(".log")
             log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -192,6 +203,22 @@ class Experiment:
                 bar.update()
         self.timings["train_eval_s"] = time.perf_counter() - t0
         return write_report(self.cfg, self.out, roots, evals, self.timings)
+
+
+def env_config(cfg: ExperimentConfig) -> BlindfoldMazeEnv | BlindfoldHeistEnv | BlindfoldPegEnv:
+    """The LeRobot env config the experiment records on and evaluates with."""
+    if cfg.game == "peg":
+        return BlindfoldPegEnv(train_shapes=cfg.train_shapes, unseen_shapes=cfg.unseen_shapes,
+                               image_size=cfg.image_size)
+    cls = BlindfoldMazeEnv if cfg.game == "maze" else BlindfoldHeistEnv
+    return cls(train_levels=cfg.train_levels, unseen_levels=cfg.unseen_levels,
+               distribution_mode=cfg.distribution_mode)
+
+
+def env_fields(env: Any) -> dict[str, Any]:
+    """An env config as plain JSON (its type and settings; the features follow from them)."""
+    fields = {k: v for k, v in draccus.encode(env).items() if k not in ("features", "features_map")}
+    return {"type": env.type, **fields}
 
 
 def _child_env() -> dict[str, str]:
