@@ -14,8 +14,8 @@ checkpoint is evaluated twice, differing only in `rollout_memory`:
     .venv/bin/python benchmarks/rollout_memory.py --seeds 0 --steps 300 --eval-episodes 20
 
 or, with ``--from-experiment DIR``, skip 1-2 and take the final checkpoint of every run of a finished
-``lerobot-blindfold-experiment`` (every arm and seed), evaluated with that experiment's own suites and settings:
-its "episode" rows then reproduce the experiment's table, and its "window" rows are the alternative.
+``lerobot-blindfold-experiment`` (every arm and seed) with that experiment's own suites and settings: the rows of
+the memory it trained with are its own cached evaluations (its table), the other memory is evaluated here.
 
     .venv/bin/python benchmarks/rollout_memory.py --from-experiment outputs/experiments/maze-quick
 """
@@ -83,15 +83,16 @@ def with_memory(ckpt: Path, memory: str, out: Path) -> Path:
     return target
 
 
-def experiment_checkpoints(exp: Path) -> tuple[dict[str, Any], list[tuple[str, int, Path]]]:
-    """A finished experiment's settings and its final checkpoints as (arm, seed, path)."""
+def experiment_checkpoints(exp: Path) -> tuple[dict[str, Any], list[tuple[str, int, Path, Path]]]:
+    """A finished experiment's settings and its final checkpoints as (arm, seed, checkpoint, cached evaluation)."""
     config = json.loads((exp / "config.json").read_text())
     found = []
     for run in sorted((exp / "runs").glob("*/seed*")):
         steps = {int(d.name): d / "pretrained_model" for d in (run / "checkpoints").glob("[0-9]*")
                  if (d / "pretrained_model").is_dir()}
         if steps and max(steps) >= config["steps"]:
-            found.append((run.parent.name, int(run.name[4:]), steps[max(steps)]))
+            cached = exp / "evals" / run.parent.name / run.name / f"{max(steps):08d}.json"
+            found.append((run.parent.name, int(run.name[4:]), steps[max(steps)], cached))
     if not found:
         raise SystemExit(f"error: {exp} holds no finished training runs (runs/<arm>/seed<N> with step {config['steps']})")
     return config, found
@@ -136,16 +137,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         record(data, args.levels, args.per_level)
         info = json.loads((data / "meta" / "info.json").read_text())
         env_cfg = BlindfoldMazeEnv(train_levels=args.levels, unseen_levels=args.unseen)
-        checkpoints = [("blindfolded", seed, train(data, args.out / "runs" / f"seed{seed}", seed, args))
+        checkpoints = [("blindfolded", seed, train(data, args.out / "runs" / f"seed{seed}", seed, args), None)
                        for seed in args.seeds]
         dataset = {"episodes": info["total_episodes"], "frames": info["total_frames"]}
+    trained_with = config["rollout_memory"] if args.from_experiment else None
     rows: list[dict[str, Any]] = []
-    for arm, seed, ckpt in checkpoints:
+    for arm, seed, ckpt, cached in checkpoints:
         for memory in MEMORIES:
-            torch.manual_seed(seed)
-            variant = with_memory(ckpt, memory, args.out / "ckpt_variants" / arm)
-            suites = evaluate_checkpoint(variant, env_cfg, args.eval_episodes, min(50, args.eval_episodes),
-                                         args.eval_seed)
+            if memory == trained_with and cached is not None and cached.exists():
+                suites = json.loads(cached.read_text())  # the experiment's own evaluation of this checkpoint
+            else:
+                torch.manual_seed(seed)
+                variant = with_memory(ckpt, memory, args.out / "ckpt_variants" / arm)
+                suites = evaluate_checkpoint(variant, env_cfg, args.eval_episodes, min(60, args.eval_episodes),
+                                             args.eval_seed)
             row = {"arm": arm, "seed": seed, "memory": memory} | {s: suites[s]["success"] for s in suites}
             rows.append(row)
             print(json.dumps(row), flush=True)

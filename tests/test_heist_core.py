@@ -223,3 +223,20 @@ def test_pure_python_fallback_matches_compiled():
     env["NUMBA_DISABLE_JIT"] = "1"
     plain = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     assert compiled.stdout.strip() == plain.stdout.strip() != ""
+
+
+def test_move_gem_edits_one_env_and_leaves_the_original_level_intact() -> None:
+    core = HeistCore(2)
+    core.reset(np.arange(2), np.array([7, 7]))
+    before = core.observe().copy()
+    gx, gy = core.goal_cell(0)
+    walls = core.walls(0)
+    new = next((x, y) for y in range(walls.shape[0]) for x in range(walls.shape[1])
+               if not walls[y, x] and abs(x - gx) + abs(y - gy) > 3 and (x, y) != core.agent_cell(0)
+               and (x, y) not in {c for _, c, _ in core.keys(0) + core.doors(0)})
+    core.move_gem(0, new)
+    assert core.goal_cell(0) == new and core.goal_cell(1) == (gx, gy)
+    after = core.observe()
+    assert not np.array_equal(after[0], before[0]) and np.array_equal(after[1], before[1])
+    core.reset(np.array([0]), np.array([7]))  # the original level again: its cached picture is untouched
+    assert core.goal_cell(0) == (gx, gy) and np.array_equal(core.observe()[0], before[0])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -15,7 +14,6 @@ from lerobot_blindfold.experts.heist import (
 )
 from lerobot_blindfold.experts.heist_perception import HeistPerception
 from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv
-from lerobot_blindfold.procgen.heist_gen import EXIT
 from lerobot_blindfold.procgen.heist_physics import EX, EY
 from lerobot_blindfold.record.sources import ProcgenSource
 
@@ -176,20 +174,6 @@ def test_steering_follows_the_route_without_overshooting_or_dithering() -> None:
     assert Steering.waypoint([(3, 3)]) == (3, 3)
 
 
-def _move_gem(env: HeistEnv, cell: tuple[int, int]) -> None:
-    """Put env's gem at the centre of ``cell`` (state and picture). Test-only surgery on the core."""
-    core = env.core
-    level = core._levels[0]
-    k = int(np.flatnonzero(level.ent_type == EXIT)[0])
-    ent_x, ent_y = level.ent_x.copy(), level.ent_y.copy()
-    ent_x[k], ent_y[k] = np.float32(cell[0] + 0.5), np.float32(cell[1] + 0.5)
-    moved = dataclasses.replace(level, ent_x=ent_x, ent_y=ent_y)
-    core._levels[0] = moved
-    core._ent_f[0, k, EX], core._ent_f[0, k, EY] = ent_x[k], ent_y[k]
-    core.renderer._bases.clear()  # the static image is cached by level seed
-    core._base[0] = core.renderer.base_image(moved, core._alive(0))
-
-
 def _far_cells(env: HeistEnv, far_from: list[tuple[float, float]], dist: float) -> list[tuple[int, int]]:
     walls = env.core.walls(0)
     taken = {cell for _, cell, _ in env.core.keys(0)} | {cell for _, cell, _ in env.core.doors(0)}
@@ -220,7 +204,7 @@ def test_levels_differing_outside_the_view_give_the_same_actions_until_seen() ->
         if np.hypot(old[0] + 0.5 - start[0], old[1] + 0.5 - start[1]) <= 4.0 or not candidates:
             continue
         new = candidates[len(candidates) // 2]
-        _move_gem(b, new)
+        b.core.move_gem(0, new)
         obs_b = {"pixels": b.core.observe()[0]}
         changed = [old, new]
         ea, eb = BlindfoldedHeistExpert(), BlindfoldedHeistExpert()
@@ -255,7 +239,7 @@ def test_levels_differing_outside_the_view_give_the_same_actions_until_seen() ->
         # The informed expert on the same pair: do its actions differ while neither gem cell is in view?
         a.reset(options={"level_seed": level})
         b.reset(options={"level_seed": level})
-        _move_gem(b, new)
+        b.core.move_gem(0, new)
         ia, ib = InformedHeistExpert(), InformedHeistExpert()
         for _ in range(1000):
             if _near(a, changed) or _near(b, changed):

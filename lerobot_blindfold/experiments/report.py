@@ -13,14 +13,17 @@ from lerobot_blindfold.experiments.config import ExperimentConfig
 from lerobot_blindfold.metrics import dataset_metrics
 
 def score_kind(game: str) -> dict[str, Any]:
-    """What a suite's score is: Procgen's mean return (10 x success) for the games, success in % for peg."""
+    """What a suite's score is: Procgen's mean return for the games (10 per success), success in % for peg.
+    ``key`` and ``factor`` read it off an evaluation; ``per_success`` is what one success is worth."""
     if game == "peg":
-        return {"label": "success rate (%)", "scale": 100.0, "max": 100.0, "unit": "percentage points"}
-    return {"label": "score (10 x success rate)", "scale": 10.0, "max": 10.0, "unit": "points"}
+        return {"key": "success", "factor": 100.0, "per_success": 100.0, "max": 100.0,
+                "label": "success rate (%)", "unit": "percentage points"}
+    return {"key": "score", "factor": 1.0, "per_success": 10.0, "max": 10.0,
+            "label": "score (10 x success rate)", "unit": "points"}
 
 
 def _score(suite_result: dict[str, Any], kind: dict[str, Any]) -> float:
-    return kind["scale"] * float(suite_result["success"]) if kind["scale"] == 100.0 else float(suite_result["score"])
+    return kind["factor"] * float(suite_result[kind["key"]])
 
 
 def _mean_per_shape(results: list[dict[str, Any]]) -> dict[str, float]:
@@ -102,7 +105,7 @@ def write_report(
             if name != "informed":
                 comparisons[f"{name} - informed"] = compare(
                     arms["informed"]["final_episode_successes"][suites[1]],
-                    data["final_episode_successes"][suites[1]], kind["scale"],
+                    data["final_episode_successes"][suites[1]], kind["per_success"],
                 )
     results = {
         "preset": cfg.preset,

@@ -8,6 +8,8 @@ sub-steps, and with it every position, matches Procgen bit for bit.
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 from typing import ClassVar
 
 import numpy as np
@@ -91,6 +93,7 @@ class HeistCore:
         self.agent_vx, self.agent_vy = self._agent[:, AVX], self._agent[:, AVY]
         self.agent_rot = self._agent[:, AROT]
         self._levels: list[HeistLevel | None] = [None] * n
+        self._edits = itertools.count(1)  # cache identities of levels edited by move_gem
         self._cache: dict[int, _CachedLevel] = {}
         self.renderer = HeistRenderer(W, use_backgrounds, use_monochrome_assets)
         self._base = np.zeros((n, 64, 64, 3), dtype=np.uint8)
@@ -238,6 +241,21 @@ class HeistCore:
     def agent_pixel(self, i: int, size: int = 64) -> tuple[float, float]:
         i = self._env(i)
         return self.renderer.agent_pixel(float(self.agent_x[i]), float(self.agent_y[i]), size)
+
+    def move_gem(self, i: int, cell: tuple[int, int]) -> None:
+        """Put env ``i``'s gem at the centre of ``cell`` (state and picture), the rest of the level unchanged.
+
+        For counterfactual checks (two levels that differ only far from the agent), as ``MazeCore.set_grid``.
+        """
+        i = self._env(i)
+        level = self._levels[i]
+        k = int(np.flatnonzero(level.ent_type == EXIT)[0])
+        ent_x, ent_y = level.ent_x.copy(), level.ent_y.copy()
+        ent_x[k], ent_y[k] = np.float32(cell[0] + 0.5), np.float32(cell[1] + 0.5)
+        # A negative seed of its own: pictures are cached by seed, and the original level's must stay valid.
+        self._levels[i] = dataclasses.replace(level, ent_x=ent_x, ent_y=ent_y, seed=-next(self._edits))
+        self._ent_f[i, k, EX], self._ent_f[i, k, EY] = ent_x[k], ent_y[k]
+        self._base[i] = self.renderer.base_image(self._levels[i], self._alive(i))
 
     def rng_draws(self, i: int) -> int:
         """Raw draws the level RNG has made so far (generation plus one per step), as Procgen's state."""

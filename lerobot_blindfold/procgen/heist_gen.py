@@ -43,7 +43,7 @@ RING_KEY_R = F32(0.03)
 class HeistLevel:
     """One generated heist level. Entity arrays cover the keys, locks and gem in Procgen's list order."""
 
-    seed: int
+    seed: int  # the level seed; negative for a level edited by HeistCore.move_gem
     world_dim: int
     walls: np.ndarray  # bool (W, W), [y, x]
     background_index: int
