@@ -226,7 +226,8 @@ def plot_exploration(results: dict[str, Any], path: Path) -> None:
     for ax, (key, title) in zip(axes, keys, strict=True):
         mean = [results["arms"][n]["exploration"][key][0] for n in names]
         std = [results["arms"][n]["exploration"][key][1] for n in names]
-        ax.bar(names, mean, yerr=std, capsize=4, color=[f"C{i}" for i in range(len(names))])
+        below = [min(m, sd) for m, sd in zip(mean, std, strict=True)]  # no bar reaches below zero
+        ax.bar(names, mean, yerr=[below, std], capsize=4, color=[f"C{i}" for i in range(len(names))])
         ax.set_title(title)
         ax.tick_params(axis="x", rotation=20)
     fig.suptitle("what the demonstrations explored")
