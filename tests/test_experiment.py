@@ -138,3 +138,20 @@ def test_comparison_statistics() -> None:
     assert np.isclose(c["diff"], 4.0) and c["ci95"][0] > 0 and c["p_value"] < 1e-6
     same = compare([True, False] * 50, [False, True] * 50)
     assert same["diff"] == 0 and same["p_value"] == 1.0
+
+
+@pytest.mark.parametrize(("key", "values"), [("radius", [1.5, 0.25, 0.08]), ("noise", [100, 170, 200])])
+def test_blindfold_strength_plot(tmp_path, key, values) -> None:
+    from lerobot_blindfold.experiments.report import plot_sweep, score_kind
+
+    unseen = "unseen_shapes" if key == "noise" else "unseen_levels"
+    arms = {"informed": {"radius": None, "noise": None, "final": {unseen: (3.0, 0.5)},
+                         "exploration": {"steps": (14.0, 5.0)}, "demo_success": 1.0}}
+    for i, v in enumerate(values):
+        arms[f"arm{i}"] = {"radius": v if key == "radius" else None, "noise": v if key == "noise" else None,
+                           "final": {unseen: (4.0 + i, 0.3)}, "exploration": {"steps": (20.0 + 10 * i, 8.0)},
+                           "demo_success": 1.0 - 0.1 * i}
+    results = {"suites": ["train", unseen], "score": score_kind("peg" if key == "noise" else "maze"), "arms": arms}
+    plot_sweep(results, tmp_path / "sweep.png", key)
+    with Image.open(tmp_path / "sweep.png") as im:
+        assert im.size[0] > 400 and im.size[1] > 200

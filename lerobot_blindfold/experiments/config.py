@@ -228,11 +228,13 @@ PRESETS: dict[str, list[str]] = {
         "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]", "--steps=6", "--eval_points=1",
         "--batch_size=2", "--history=4", "--hidden_dim=16", "--lr=1e-3", "--eval_episodes=2", "--eval_batch_size=2",
     ],
-    # Beyond the paper: blindfold strength from none (a disc wider than the frame) to very small.
+    # Beyond the paper: blindfold strength from none (a disc wider than the frame) to very small, with
+    # maze-quick's settings per arm (about 45 minutes on 2 CPU cores).
     "sweep-radius": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max",
         "--arms=[informed,blindfolded@1.5,blindfolded@0.35,blindfolded@0.25,blindfolded@0.125,blindfolded@0.08]",
-        "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=600", "--eval_points=3", "--batch_size=16",
-        "--history=16", "--hidden_dim=128", "--lr=5e-4", "--eval_episodes=50",
+        "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=300", "--eval_points=2", "--batch_size=16",
+        "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=60",
+        "--eval_batch_size=60",
     ],
 }
