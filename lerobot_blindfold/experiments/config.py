@@ -83,6 +83,8 @@ class ExperimentConfig:
     """Demonstration conditions to compare (see the module docstring)."""
     episodes_per_level: int = 4
     """Demonstrations per training level and arm (the paper: 20); for peg, per training shape (the paper: 400)."""
+    video: bool = False
+    """Store recorded frames as (lossy) video instead of PNG images (peg at the paper's scale: several GB of PNG)."""
     keep_failed: bool = False
     """Keep demonstrations that time out (the paper keeps successes only)."""
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2])

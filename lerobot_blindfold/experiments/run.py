@@ -81,7 +81,7 @@ class Experiment:
         cfg = RecordConfig(
             env=self.env_config(), expert=expert, blindfold=blindfold,
             dataset=RecordDatasetConfig(repo_id=f"local/{root.name}", root=str(root),
-                                        episodes_per_level=episodes_per_level),
+                                        episodes_per_level=episodes_per_level, video=self.cfg.video),
             keep_failed=self.cfg.keep_failed, resume=root.exists(), seed=0,
         )
         Recorder(cfg).run()  # a finished dataset resumes to "nothing left to do"
