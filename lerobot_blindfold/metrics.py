@@ -87,10 +87,18 @@ def dataset_metrics(root: Path) -> dict[str, Any]:
         "expert": meta["expert"]["type"],
         "blindfold": meta["blindfold"]["type"],
         "episodes": len(rows),
-        "success": float(np.mean([ep["success"] for ep in meta["episodes"]])) if meta["episodes"] else float("nan"),
+        "success": _success_rate(root, meta),
         "summary": summary,
         "per_episode": rows,
     }
+
+
+def _success_rate(root: Path, meta: dict[str, Any]) -> float:
+    """The expert's success over every attempt: kept episodes plus those ``keep_failed=false`` discarded."""
+    from lerobot_blindfold.record.journal import discarded_attempts
+
+    attempts = [ep["success"] for ep in meta["episodes"]] + [False for _ in discarded_attempts(root)]
+    return float(np.mean(attempts)) if attempts else float("nan")
 
 
 def _game_rows(root: Path, env_meta: dict[str, Any]) -> list[dict[str, Any]]:

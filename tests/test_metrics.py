@@ -53,3 +53,15 @@ def test_peg_yaw_metrics_wrap_and_histogram() -> None:
     assert np.isclose(m["entropy"], np.log2(6))  # six yaws, six different bins of 20
     still = yaw_metrics(np.tile([1.0, 0.0, 0.0, 0.0], (10, 1)))
     assert still == {"coverage": 0.0, "entropy": 0.0}
+
+
+def test_success_rate_counts_the_attempts_that_were_not_kept(tmp_path) -> None:
+    """With keep_failed=false the dataset holds successes only; the expert's success rate still counts every try."""
+    root = tmp_path / "short"
+    Recorder(RecordConfig(
+        env=BlindfoldMazeEnv(train_levels="0:15"), expert=InformedExpertConfig(), blindfold=NoBlindfoldConfig(),
+        dataset=RecordDatasetConfig(root=str(root)), keep_failed=False, max_steps=10, progress=False,
+    )).run()
+    (m,) = run([str(root)])
+    assert 0 < m["episodes"] < 15  # some levels need more than 10 steps
+    assert np.isclose(m["success"], m["episodes"] / 15)

@@ -148,14 +148,14 @@ def markdown(results: dict[str, Any]) -> str:
                 f"over {len(cfg['seeds'])} seeds, {cfg['eval_episodes']} episodes per suite and seed.")
     lines = [
         title, "", what, "",
-        "| arm | demos | demo steps | coverage | entropy (bits) | train score | unseen score |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| arm | demos | expert success | demo steps | coverage | entropy (bits) | train score | unseen score |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for name, a in results["arms"].items():
         ex = a["exploration"]
         tr, un = a["final"][train], a["final"][unseen]
         lines.append(
-            f"| {name} | {a['demonstrations']} | {ex['steps'][0]:.1f} ± {ex['steps'][1]:.1f} | "
+            f"| {name} | {a['demonstrations']} | {a['demo_success']:.1%} | {ex['steps'][0]:.1f} ± {ex['steps'][1]:.1f} | "
             f"{ex['coverage'][0]:.3f} | {ex['entropy'][0]:.2f} | {tr[0]:.2f} ± {tr[1]:.2f} | {un[0]:.2f} ± {un[1]:.2f} |"
         )
     lines += _per_shape_table(results)
@@ -263,10 +263,11 @@ def plot_sweep(results: dict[str, Any], path: Path, key: str) -> None:
     ax2 = ax1.twinx()
     ax2.plot(xs, [a["exploration"]["steps"][0] for a in arms], marker="s", color="C1", label="expert steps")
     ax2.set_ylabel("expert steps per demonstration", color="C1")
+    ax2.margins(y=0.15)  # room for the success labels above the points
     for x, a in zip(xs, arms, strict=True):
         ax2.annotate(f"{a['demo_success']:.0%}", (x, a["exploration"]["steps"][0]), textcoords="offset points",
                      xytext=(0, 6), ha="center", fontsize=8, color="C1")
-    ax1.legend(loc="upper left")
+    ax1.legend(loc="lower left" if key == "radius" else "upper left")
     fig.suptitle("blindfold strength (labels: expert success rate)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -60,16 +60,7 @@ class Journal:
             os.fsync(f.fileno())
 
     def discarded(self) -> list[dict[str, Any]]:
-        if not self.failed_log.exists():
-            return []
-        lines = self.failed_log.read_text().splitlines()
-        out = []
-        for line in lines:
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:  # a torn last line from a kill mid-write
-                continue
-        return out
+        return discarded_attempts(self.dir.parent)
 
     def pending(self) -> list[Path]:
         return sorted(self.dir.glob("*.npz"))
@@ -136,3 +127,17 @@ def _dataset_files(root: Path) -> Iterator[Path]:
         base = root / sub
         if base.exists():
             yield from (p for p in base.rglob("*") if p.is_file())
+
+
+def discarded_attempts(root: Path) -> list[dict[str, Any]]:
+    """The attempts a recording at ``root`` did not keep (read only; nothing is created)."""
+    path = root / JOURNAL_DIR / "discarded.jsonl"
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:  # a torn last line from a kill mid-write
+            continue
+    return out
