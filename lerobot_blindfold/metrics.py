@@ -50,7 +50,12 @@ YAW_BINS = 20  # the paper's histogram of rotation angles
 def yaw_metrics(quats_wxyz: np.ndarray) -> dict[str, float]:
     """Peg exploration of one episode from its TCP quaternions (T, 4): yaw travelled / 2 pi, yaw entropy (bits)."""
     w, x, y, z = np.asarray(quats_wxyz, dtype=np.float64).T
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return yaw_exploration(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+def yaw_exploration(yaw: np.ndarray) -> dict[str, float]:
+    """Peg exploration of one episode from its yaw angles (T,), rad: yaw travelled / 2 pi, yaw entropy (bits)."""
+    yaw = np.asarray(yaw, dtype=np.float64)
     steps = np.angle(np.exp(1j * np.diff(yaw)))  # wrapped to (-pi, pi]: a step never turns more than that
     counts, _ = np.histogram(yaw, bins=YAW_BINS, range=(-np.pi, np.pi))
     p = counts[counts > 0] / counts.sum()

@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot_blindfold.levels import LevelRange, check_disjoint
+from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import IMAGE_ENCODERS, ROLLOUT_MEMORIES
 
 
 @dataclass(frozen=True)
@@ -146,10 +147,9 @@ class ExperimentConfig:
         for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "history", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
-        if self.image_encoder not in ("auto", "impala", "resnet10"):
-            raise ValueError(f"image_encoder={self.image_encoder!r} is not valid; choose 'auto', 'impala' or 'resnet10'")
-        if self.rollout_memory not in ("episode", "window"):
-            raise ValueError(f"rollout_memory={self.rollout_memory!r} is not valid; choose 'episode' or 'window'")
+        for name, choices in (("image_encoder", IMAGE_ENCODERS), ("rollout_memory", ROLLOUT_MEMORIES)):
+            if getattr(self, name) not in choices:  # the policy's own choices, checked before anything runs
+                raise ValueError(f"{name}={getattr(self, name)!r} is not valid; choose one of {list(choices)}")
         if self.parallel < 1:
             raise ValueError(f"parallel={self.parallel} must be >= 1")
         if not self.seeds:

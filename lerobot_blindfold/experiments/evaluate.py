@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 
@@ -42,8 +43,8 @@ def evaluate_checkpoint(
     policy_cfg.pretrained_path = Path(checkpoint)
     policy_cfg.device = device
     shapes = suite_shapes(env_cfg)
-    per_shape = n_episodes if shapes else 1
-    envs = make_env(env_cfg, n_envs=min(batch_size, n_episodes * per_shape), use_async_envs=False)
+    episodes = {suite: n_episodes * len(names) for suite, names in shapes.items()}  # peg; the games: n_episodes
+    envs = make_env(env_cfg, n_envs=min(batch_size, max(episodes.values(), default=n_episodes)), use_async_envs=False)
     policy = make_policy(cfg=policy_cfg, env_cfg=env_cfg)
     policy.eval()
     preprocessor, postprocessor = make_pre_post_processors(
@@ -53,7 +54,7 @@ def evaluate_checkpoint(
     env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
     suites = {}
     for suite, tasks in envs.items():  # one suite at a time: peg suites differ in length
-        n = n_episodes * len(shapes[suite]) if shapes else n_episodes
+        n = episodes.get(suite, n_episodes)
         with torch.no_grad():
             info = eval_policy_all(
                 envs={suite: tasks}, policy=policy, env_preprocessor=env_pre, env_postprocessor=env_post,
@@ -69,13 +70,12 @@ def evaluate_checkpoint(
             "n_episodes": int(agg.get("n_episodes", n)),
             "successes": successes,
         }
-        if shapes:  # episode j (seed + j) played shape (seed + j) % k
-            k = len(shapes[suite])
-            suites[suite]["per_shape"] = {
-                shape: float(sum(s for j, s in enumerate(successes) if (seed + j) % k == i))
-                / max(1, sum(1 for j in range(len(successes)) if (seed + j) % k == i))
-                for i, shape in enumerate(shapes[suite])
-            }
+        if shapes:  # episode j (reset seed seed + j) played shape (seed + j) % k
+            names = shapes[suite]
+            by_shape: dict[str, list[bool]] = {shape: [] for shape in names}
+            for j, success in enumerate(successes):
+                by_shape[names[(seed + j) % len(names)]].append(success)
+            suites[suite]["per_shape"] = {shape: float(np.mean(v)) if v else 0.0 for shape, v in by_shape.items()}
     close_envs(envs)
     return suites
 

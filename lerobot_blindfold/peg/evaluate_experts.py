@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from lerobot_blindfold.blindfolds.masks import add_noise
+from lerobot_blindfold.metrics import yaw_exploration
 
 from .env import PegInsertionEnv, yaw_of
 from .experts import BlindfoldedPegExpert, InformedPegExpert
@@ -30,8 +31,8 @@ def run_episode(env: PegInsertionEnv, expert: Any, seed: int, blind: bool, noise
     obs, _ = env.reset(seed=seed)
     expert.reset(seed)
     rng = np.random.default_rng(seed)
-    last = yaw_of(env.controller.tcp_pose()[1])
-    travelled, steps, info = 0.0, 0, {"is_success": False}
+    yaws = [yaw_of(env.controller.tcp_pose()[1])]
+    steps, info = 0, {"is_success": False}
     done = False
     while not done:
         if blind:
@@ -42,10 +43,10 @@ def run_episode(env: PegInsertionEnv, expert: Any, seed: int, blind: bool, noise
         else:
             action = expert.act(obs, env)
         obs, _, terminated, truncated, info = env.step(action)
-        yaw = yaw_of(env.controller.tcp_pose()[1])
-        travelled += abs(yaw - last)
-        last, steps, done = yaw, steps + 1, terminated or truncated
-    return {"success": float(info["is_success"]), "steps": float(steps), "coverage": travelled / (2 * np.pi)}
+        yaws.append(yaw_of(env.controller.tcp_pose()[1]))
+        steps, done = steps + 1, terminated or truncated
+    return {"success": float(info["is_success"]), "steps": float(steps),
+            "coverage": yaw_exploration(np.array(yaws))["coverage"]}  # as the dataset metrics define it
 
 
 def evaluate(shapes: list[str], episodes: int, max_steps: int, noise: int, clearance_mm: float = 1.0

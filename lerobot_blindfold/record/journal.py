@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 JOURNAL_DIR = ".journal"
+DISCARDED_FILE = "discarded.jsonl"  # one JSON line per attempt not kept (keep_failed=false)
 SNAPSHOT_DIR = ".snapshot"
 SNAPSHOT_META = ("info.json", "stats.json", "tasks.parquet", "blindfold.json")
 
@@ -42,7 +43,7 @@ class Journal:
     def __init__(self, root: Path) -> None:
         self.dir = root / JOURNAL_DIR
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.failed_log = self.dir / "discarded.jsonl"
+        self.failed_log = self.dir / DISCARDED_FILE
 
     def add(self, name: str, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
         """Store one finished episode under ``name`` (unique per planned episode)."""
@@ -131,7 +132,7 @@ def _dataset_files(root: Path) -> Iterator[Path]:
 
 def discarded_attempts(root: Path) -> list[dict[str, Any]]:
     """The attempts a recording at ``root`` did not keep (read only; nothing is created)."""
-    path = root / JOURNAL_DIR / "discarded.jsonl"
+    path = root / JOURNAL_DIR / DISCARDED_FILE
     if not path.exists():
         return []
     out = []
