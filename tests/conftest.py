@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 import importlib.util
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -50,3 +50,14 @@ def procgen_traces(pytestconfig: pytest.Config) -> Path:
 def procgen_oracle_frame() -> Callable[[Path, int, int], np.ndarray]:
     """``f(trace_path, seed, step) -> uint8 (64, 64, 3)``: a frame replayed in real Procgen (for diffs)."""
     return _load_build().oracle_frame
+
+
+@pytest.fixture
+def one_torch_thread() -> Iterator[None]:
+    """Run a test single-threaded: tiny ops on a shared 2-core box are far faster without OpenMP spin contention."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

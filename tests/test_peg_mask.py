@@ -19,14 +19,7 @@ from lerobot_blindfold.peg.record_source import PegSource  # noqa: E402
 from lerobot_blindfold.peg.scene import HIDDEN_GROUP, WRIST_CAMERAS, WRIST_FOVY  # noqa: E402
 from lerobot_blindfold.peg.shapes import BOARD_HEIGHT, get_shape, hole_outline  # noqa: E402
 
-
-def inside(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Points inside a polygon (even-odd rule)."""
-    x, y = pts[:, 0][:, None], pts[:, 1][:, None]
-    x0, y0 = poly[:, 0][None], poly[:, 1][None]
-    x1, y1 = np.roll(poly[:, 0], -1)[None], np.roll(poly[:, 1], -1)[None]
-    crosses = ((y0 > y) != (y1 > y)) & (x < (x1 - x0) * (y - y0) / (y1 - y0 + 1e-300) + x0)
-    return crosses.sum(axis=1) % 2 == 1
+from polygons import inside  # noqa: E402
 
 
 def _board_hits(env: PegInsertionEnv, cam: str) -> tuple[np.ndarray, float]:
