@@ -38,6 +38,12 @@ def test_tiny_experiment_end_to_end_and_resume(tmp_path) -> None:
             assert len(successes) == 6  # 2 seeds x 3 episodes
             # The score is 10 x the success rate of the same episodes.
             assert np.isclose(np.mean(arm["final_scores"][suite]), 10 * np.mean(successes))
+    for arm in saved["arms"].values():  # every evaluated checkpoint: a game's return never exceeds 10
+        for curve in arm["curves"].values():
+            assert all(0.0 <= m <= 10.0 for m in curve["mean"])
+    for path in (out / "evals").rglob("*.json"):
+        for suite in json.loads(path.read_text()).values():
+            assert 0.0 <= suite["score"] <= 10.0 and np.isclose(suite["score"], 10 * suite["success"]), path
     assert "blindfolded - informed" in saved["unseen_comparisons"]
     table = (out / "results.md").read_text()
     assert "| informed | 6 |" in table and "| blindfolded | 6 |" in table

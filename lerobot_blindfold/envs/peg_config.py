@@ -14,6 +14,7 @@ import gymnasium as gym
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+from lerobot.envs.utils import FreezeAfterEpisodeEnd
 
 from lerobot_blindfold.peg.shapes import SHAPES, TRAIN_SHAPES
 
@@ -143,8 +144,10 @@ class BlindfoldPegEnv(EnvConfig):
         kwargs = {**self.gym_kwargs, "shapes": list(shapes)}
 
         def make() -> gym.Env:
-            return gym.make(GYM_ID, disable_env_checker=self.disable_env_checker,
-                            max_episode_steps=self.max_steps, **kwargs)
+            # LeRobot's own wrapper: a finished sub-env replays its ending (reward 0) instead of simulating the
+            # next episode, which the rollout would throw away (and whose first step it would still count).
+            return FreezeAfterEpisodeEnd(gym.make(GYM_ID, disable_env_checker=self.disable_env_checker,
+                                                  max_episode_steps=self.max_steps, **kwargs))
 
         fns = [make for _ in range(n_envs)]
         mode = gym.vector.AutoresetMode.SAME_STEP

@@ -83,13 +83,17 @@ class _ProcgenEnvConfig(EnvConfig):
         }
 
     def make_suite(self, levels: LevelRange, n_envs: int) -> gym.vector.VectorEnv:
-        """One batched env over ``levels`` whose reset seed picks the level (``seed_to_level="index"``)."""
+        """One batched env over ``levels`` whose reset seed picks the level (``seed_to_level="index"``).
+
+        Finished envs freeze until the next reset (``freeze_finished``): LeRobot's rollout sums rewards one step past
+        each episode's end, which with same-step auto-reset would credit the next episode's reward too."""
         return self.vector_cls(
             num_envs=n_envs,
             num_levels=levels.num_levels,
             start_level=levels.start,
             seed_to_level="index",
             render_mode="rgb_array",
+            freeze_finished=True,
             **self.gym_kwargs,
         )
 

@@ -13,6 +13,12 @@ diagonals). ``info``: ``level_seed``, ``prev_level_seed``, ``prev_level_complete
 ``seed_to_level="index"`` it instead plays level ``start_level + s % num_levels`` (even coverage for evaluation
 suites); ``reset(options={"level_seed": L})`` plays level ``L``.
 
+``freeze_finished=True`` (the vector env, as LeRobot's evaluation suites use it) turns auto-reset off: an env whose
+episode ended keeps its terminal frame, reward 0 and its final ``terminated``/``truncated``/``is_success`` until the
+next ``reset()``. LeRobot's rollout steps every env until the slowest one ends and sums rewards one step past each
+episode's end; with same-step auto-reset that step belongs to the next episode (a second reward of 10 on a level
+solved in one step), and the finished env would keep playing episodes nobody counts.
+
 Version: v0 (Procgen 0.10.7 semantics).
 """
 
@@ -162,6 +168,7 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         render_mode: str | None = None,
         task: str | None = None,
         max_episode_steps: int | None = None,
+        freeze_finished: bool = False,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r} is not valid; choose one of [None, 'rgb_array']")
@@ -185,6 +192,12 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
         self._needs_reset = True
+        self.freeze_finished = bool(freeze_finished)
+        # freeze_finished: which envs ended, and what their ending step returned (replayed until reset).
+        self._frozen = np.zeros(num_envs, dtype=bool)
+        self._final_obs = np.zeros((num_envs, 64, 64, 3), dtype=np.uint8)
+        self._final_goal = np.zeros(num_envs, dtype=bool)
+        self._final_truncated = np.zeros(num_envs, dtype=bool)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         # gymnasium's own seeding takes one int; LeRobot's rollout passes one seed per env.
@@ -204,6 +217,7 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         self.ep.prev_level_seed[:] = self.core.level_seed
         self.ep.prev_level_complete[:] = 0
         self._needs_reset = False
+        self._frozen[:] = False
         return {"pixels": self.core.observe()}, self.ep.info(np.zeros(self.num_envs, dtype=bool))
 
     def step(self, actions):
@@ -211,6 +225,8 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
             raise RuntimeError("call reset() before step()")
         reward, goal = self.core.step(self.ep.decode(actions))
         truncated = ~goal & (self.core.cur_time >= self._max_episode_steps)
+        if self.freeze_finished:
+            return self._step_frozen(reward, goal, truncated)
         done = goal | truncated
         self.ep.prev_level_seed[:] = self.core.level_seed
         self.ep.prev_level_complete[:] = goal
@@ -227,6 +243,32 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         obs = {"pixels": self.core.observe()}
         info.update(self.ep.info(goal))
         return obs, reward.astype(np.float32), goal.copy(), truncated, info
+
+    def _step_frozen(self, reward: np.ndarray, goal: np.ndarray, truncated: np.ndarray):
+        """``freeze_finished``: no auto-reset; envs that already ended replay their ending (reward 0)."""
+        frozen = self._frozen
+        goal = np.where(frozen, self._final_goal, goal)
+        truncated = np.where(frozen, self._final_truncated, truncated)
+        reward = np.where(frozen, 0.0, reward).astype(np.float32)
+        obs = self.core.observe()
+        obs[frozen] = self._final_obs[frozen]
+        ending = ~frozen & (goal | truncated)
+        if ending.any():
+            self._final_obs[ending] = obs[ending]
+            self._final_goal[ending] = goal[ending]
+            self._final_truncated[ending] = truncated[ending]
+            frozen |= ending
+        self.ep.prev_level_seed[:] = self.core.level_seed
+        self.ep.prev_level_complete[:] = goal
+        done = goal | truncated
+        info: dict[str, Any] = {}
+        if done.any():  # LeRobot reads is_success from final_info
+            info["final_obs"] = {"pixels": obs.copy()}
+            info["_final_obs"] = done.copy()
+            info["final_info"] = self.ep.info(goal)
+            info["_final_info"] = done.copy()
+        info.update(self.ep.info(goal))
+        return {"pixels": obs}, reward, goal.copy(), truncated.copy(), info
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode != "rgb_array":
