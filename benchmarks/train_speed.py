@@ -49,11 +49,14 @@ def record_dataset(root: Path, levels: str, per_level: int) -> None:
     Recorder(cfg).run()
 
 
-def policy_config(name: str, hidden: int, history: int) -> Any:
+def policy_config(name: str, hidden: int, history: int, impala: list[int] | None = None,
+                  channels_last: bool = True) -> Any:
     if name == "bc":
         from lerobot_blindfold.policies.blindfolded_bc import BlindfoldedBCConfig
 
-        return BlindfoldedBCConfig(device="cpu", push_to_hub=False, hidden_dim=hidden, history=history)
+        extra = {"channels_last": channels_last} if hasattr(BlindfoldedBCConfig, "channels_last") else {}
+        return BlindfoldedBCConfig(device="cpu", push_to_hub=False, hidden_dim=hidden, history=history,
+                                   impala_channels=impala or [16, 32, 32], **extra)
     from lerobot.policies.act.configuration_act import ACTConfig
 
     return ACTConfig(
@@ -63,7 +66,8 @@ def policy_config(name: str, hidden: int, history: int) -> Any:
     )
 
 
-def measure(name: str, root: Path, args: argparse.Namespace, workers: int) -> dict[str, Any]:
+def measure(name: str, root: Path, args: argparse.Namespace, workers: int, layout: str = "nhwc",
+            table: str = "on") -> dict[str, Any]:
     from lerobot.configs.default import DatasetConfig
     from lerobot.configs.train import TrainPipelineConfig
     from lerobot.datasets.factory import make_dataset
@@ -73,10 +77,17 @@ def measure(name: str, root: Path, args: argparse.Namespace, workers: int) -> di
     from lerobot.scripts.lerobot_train import _dataloader_worker_kwargs
     from lerobot.utils.utils import cycle
 
+    try:
+        from lerobot_blindfold import lerobot_patches
+
+        lerobot_patches.apply()  # as the plugins do in lerobot-train; "off" keeps LeRobot's own frame reads
+    except ImportError:  # an older checkout (--reference-python): LeRobot's path
+        pass
+    os.environ["LEROBOT_BLINDFOLD_FRAME_TABLE_MB"] = "1024" if table == "on" else "0"
     torch.manual_seed(0)
     cfg = TrainPipelineConfig(
         dataset=DatasetConfig(repo_id="local/bench_maze", root=str(root)),
-        policy=policy_config(name, args.hidden, args.history), batch_size=args.batch, num_workers=workers,
+        policy=policy_config(name, args.hidden, args.history, args.impala, layout == "nhwc"), batch_size=args.batch, num_workers=workers,
         steps=args.warmup + args.steps, output_dir=Path(tempfile.mkdtemp()) / "out",
     )
     cfg.validate()
@@ -116,13 +127,16 @@ def measure(name: str, root: Path, args: argparse.Namespace, workers: int) -> di
         if step >= args.warmup:
             data_s.append(t1 - t0)
             update_s.append(t2 - t1)
-        print(f"  {name} workers={workers} step {step}: data {t1 - t0:.3f}s update {t2 - t1:.3f}s", flush=True)
+        print(f"  {name} {layout} table={table} workers={workers} step {step}: data {t1 - t0:.3f}s update {t2 - t1:.3f}s", flush=True)
     del batches, loader  # stop the workers before the next run
     data, update = sum(data_s), sum(update_s)
     frames = args.batch * (args.history if name == "bc" else 1)
     return {
         "policy": "blindfolded_bc" if name == "bc" else "act",
+        "layout": layout if name == "bc" else "-",
+        "frame_table": table,
         "workers": workers,
+        "frames_per_s": round(frames * len(data_s) / (data + update), 1),
         "params_M": round(sum(p.numel() for p in policy.parameters()) / 1e6, 2),
         "frames_per_step": frames,
         "samples_per_s": round(args.batch * len(data_s) / (data + update), 2),
@@ -140,6 +154,17 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--history", type=int, default=32, help="BC window length and ACT chunk size")
     parser.add_argument("--hidden", type=int, default=1024, help="blindfolded_bc hidden_dim")
+    parser.add_argument("--impala", type=lambda v: [int(c) for c in v.split(",")], default=None,
+                        help="IMPALA channels, e.g. 8,16,16 (default 16,32,32)")
+    parser.add_argument("--layouts", nargs="+", default=["nhwc"], choices=["nchw", "nhwc"],
+                        help="blindfolded_bc image layouts to compare (nchw: channels_last=false, the old path)")
+    parser.add_argument("--frame-table", nargs="+", default=["on"], choices=["on", "off"],
+                        help="the frame-table patch (lerobot_patches; off: LeRobot's per-frame reads, the old path)")
+    parser.add_argument("--reference-python", type=Path, default=None,
+                        help="also measure another checkout (e.g. the parent commit's .venv/bin/python) in this run")
+    parser.add_argument("--label", default="this checkout", help=argparse.SUPPRESS)
+    parser.add_argument("--maze-quick", action="store_true",
+                        help="maze-quick's settings: batch 16, history 8, hidden 128, IMPALA 8,16,16")
     parser.add_argument("--steps", type=int, default=8, help="timed steps per run")
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--cores", type=int, default=2, help="CPU cores the run is pinned to")
@@ -147,6 +172,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--levels", default="0:60", help="levels recorded for the dataset (once)")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
     args = parser.parse_args(argv)
+    if args.maze_quick:
+        args.batch, args.history, args.hidden, args.impala = 16, 8, 128, [8, 16, 16]
 
     cores = sorted(os.sched_getaffinity(0))[: args.cores]
     os.sched_setaffinity(0, set(cores))  # DataLoader workers inherit the same cores
@@ -158,8 +185,31 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     info = json.loads((args.data_dir / "meta" / "info.json").read_text())
     print(f"dataset: {info['total_episodes']} episodes, {info['total_frames']} frames; cores {cores}", flush=True)
 
-    rows = [measure(name, args.data_dir, args, w) for name in args.policies for w in args.workers]
-    header = ("policy", "workers", "params_M", "frames_per_step", "samples_per_s", "step_s", "data_wait_share")
+    rows = []
+    if args.reference_python:  # the other checkout's own code, on the same dataset and cores, first
+        import subprocess
+
+        out = Path(tempfile.mkdtemp()) / "reference.json"
+        same = [a for a in (argv if argv is not None else sys.argv[1:])]
+        skip = {"--reference-python", "--layouts", "--frame-table", "--json"}
+        keep, i = [], 0
+        while i < len(same):
+            if same[i].split("=")[0] in skip:
+                i += 1
+                while i < len(same) and not same[i].startswith("--"):
+                    i += 1
+                continue
+            keep.append(same[i])
+            i += 1
+        subprocess.run([str(args.reference_python), __file__, *keep, "--layouts", "nchw", "--frame-table", "off",
+                        "--json", str(out), "--label", "reference", "--data-dir", str(args.data_dir)], check=True)
+        rows += json.loads(out.read_text())
+    rows += [measure(name, args.data_dir, args, w, layout, table) for name in args.policies for w in args.workers
+             for table in args.frame_table for layout in (args.layouts if name == "bc" else ["-"])]
+    for row in rows:
+        row.setdefault("code", args.label)
+    header = ("code", "policy", "layout", "frame_table", "workers", "params_M", "frames_per_step", "frames_per_s", "samples_per_s",
+              "step_s", "data_wait_share")
     print("\n| " + " | ".join(header) + " |\n|" + "---|" * len(header))
     for row in rows:
         print("| " + " | ".join(str(row[h]) for h in header) + " |")

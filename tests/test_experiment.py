@@ -45,9 +45,25 @@ def test_tiny_experiment_end_to_end_and_resume(tmp_path) -> None:
         for suite in json.loads(path.read_text()).values():
             assert 0.0 <= suite["score"] <= 10.0 and np.isclose(suite["score"], 10 * suite["success"]), path
     assert "blindfolded - informed" in saved["unseen_comparisons"]
+    # Baselines: untrained, on the clones' very levels (one random stream per training seed).
+    assert saved["baselines"].keys() == {"random", "random-moves"}
+    clone_eval = json.loads((out / "evals" / "informed" / "seed0" / "00000008.json").read_text())
+    for kind in ("random", "random-moves"):
+        for seed in (0, 1):
+            base = json.loads((out / "evals" / kind / f"seed{seed}.json").read_text())
+            for suite in ("train_levels", "unseen_levels"):
+                assert base[suite]["n_episodes"] == clone_eval[suite]["n_episodes"] == 3
+    assert saved["best_baseline"] in saved["baselines"]
+    assert set(saved["unseen_vs_best_baseline"]) == {f"{a} - {saved['best_baseline']}" for a in ("informed", "blindfolded")}
+    for arm in (informed, blind):
+        assert all(step in (4, 8) for step in arm["selected_steps"])
     table = (out / "results.md").read_text()
+    assert "| random (baseline, untrained) |" in table and "Selected checkpoints" in table
     assert "| informed | 6 |" in table and "| blindfolded | 6 |" in table
-    for png in ("scores.png", "exploration.png"):
+    for arm in (informed, blind):  # lerobot-train's loss and accuracy, read off its log every save_freq // 2 steps
+        assert arm["training"]["steps"] == [2, 4, 6, 8] and arm["training"]["metric"] == "accuracy"
+        assert all(0 <= v <= 1 for v in arm["training"]["value"]) and all(x > 0 for x in arm["training"]["loss"])
+    for png in ("scores.png", "exploration.png", "training.png"):
         with Image.open(out / png) as im:
             assert im.size[0] > 400 and im.size[1] > 200
     assert json.loads(json.dumps(results["arms"]["informed"]["final"])) == saved["arms"]["informed"]["final"]
@@ -137,6 +153,59 @@ def test_arm_names() -> None:
     assert Arm.parse("blindfolded@0.1") == Arm("blindfolded@0.1", "blindfolded", radius=0.1)
     with pytest.raises(ValueError, match="positive number"):
         Arm.parse("blindfolded@-1")
+
+
+def test_levels_of_baselines_and_clones_are_the_same(tmp_path) -> None:
+    """A baseline evaluation and a clone evaluation with the same seed play the same level sequence."""
+    from lerobot_blindfold.envs.configs import BlindfoldMazeEnv
+    from lerobot_blindfold.experiments.rollout import eval_policy_compact
+
+    env_cfg = BlindfoldMazeEnv(train_levels="0:100", unseen_levels="1000:max")
+    seen = []
+    envs = env_cfg.create_envs(n_envs=3)
+    env = envs["train_levels"][0]
+    reset = env.reset
+
+    def spy(**kw):
+        obs, info = reset(**kw)
+        seen.append(info["level_seed"].tolist())
+        return obs, info
+
+    env.reset = spy
+    from lerobot_blindfold.experiments.evaluate import RandomPolicy
+
+    for kind in ("random", "random-moves"):
+        eval_policy_compact(env, RandomPolicy(kind, env_cfg, env.single_action_space, 0), *(lambda x: x,) * 4,
+                            n_episodes=6, start_seed=1000)
+    assert seen[:2] == seen[2:] == [[0, 1, 2], [3, 4, 5]]  # 1000 % 100 = 0: levels 0..5 for every policy
+
+
+def test_epochs_to_steps_and_checkpoint_selection() -> None:
+    from lerobot_blindfold.experiments.report import score_kind, select_checkpoint
+    from lerobot_blindfold.experiments.run import epochs_to_steps
+
+    assert epochs_to_steps(40, 5600, 16) == 14000
+    assert epochs_to_steps(0.5, 100, 16) == 4  # ceil(50 / 16)
+    assert epochs_to_steps(1e-9, 100, 16) == 1
+    with pytest.raises(ValueError, match="epochs=0"):
+        ExperimentConfig(epochs=0)
+    kind = score_kind("maze")
+
+    def ev(train, unseen):
+        return {"train_levels": {"score": train}, "unseen_levels": {"score": unseen}}
+
+    # The unseen score never picks: step 200 is best unseen, step 300 best on training levels.
+    per_step = {100: ev(4.0, 1.0), 200: ev(5.0, 9.0), 300: ev(7.0, 2.0), 400: ev(7.0, 0.0)}
+    assert select_checkpoint(per_step, "train_levels", kind) == 400  # ties: the later checkpoint
+
+    class Exploding(dict):
+        def __getitem__(self, key):
+            if key == "unseen_levels":
+                raise AssertionError("selection read an unseen score")
+            return super().__getitem__(key)
+
+    guarded = {s: Exploding(v) for s, v in per_step.items()}
+    assert select_checkpoint(guarded, "train_levels", kind) == 400
 
 
 def test_comparison_statistics() -> None:

@@ -214,3 +214,20 @@ def test_open_level_range_on_the_cli() -> None:
     assert cfg.unseen_range == LevelRange(250, MAX_LEVEL) == LevelRange.parse("250:")
     with pytest.raises(ValueError, match="write 'lo:max'"):
         LevelRange.parse(str({250: None}))  # what YAML makes of "250:"
+
+
+def test_call_render_draws_only_the_frames_read() -> None:
+    """LeRobot keeps the first few envs' video frames: call("render") must not draw every env each step."""
+    from lerobot_blindfold.envs.configs import BlindfoldMazeEnv
+
+    vec = BlindfoldMazeEnv(train_levels="0:10", render_size=128).create_envs(n_envs=6)["train_levels"][0]
+    vec.reset(seed=0)
+    drawn = []
+    render = vec.core.render
+    vec.core.render = lambda i, size: drawn.append((i, size)) or render(i, size)
+    frames = vec.call("render")
+    assert len(frames) == 6 and drawn == []
+    assert np.stack(frames[:2]).shape == (2, 128, 128, 3)
+    assert drawn == [(0, 128), (1, 128)]
+    with pytest.raises(ValueError, match="render_size=8"):
+        MazeVectorEnv(num_envs=1, render_size=8)

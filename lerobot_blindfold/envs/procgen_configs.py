@@ -47,6 +47,9 @@ class _ProcgenEnvConfig(EnvConfig):
     """Flat-colour sprites instead of Procgen's images."""
     action_set: str = "procgen"
     """"procgen": Discrete(15) with Procgen's indices; "reduced": the paper's 4 (maze) / 8 (heist) moves."""
+    render_size: int = 256
+    """Side (px) of the views lerobot-eval renders into its videos (Procgen's human view is 512: 10 videos of
+    500 steps at 512 px hold 3.9 GB of frames in memory, at 256 px under 1 GB)."""
     features: dict[str, PolicyFeature] = field(default_factory=_features)
     features_map: dict[str, str] = field(default_factory=_features_map)
 
@@ -93,6 +96,7 @@ class _ProcgenEnvConfig(EnvConfig):
             start_level=levels.start,
             seed_to_level="index",
             render_mode="rgb_array",
+            render_size=self.render_size,
             freeze_finished=True,
             **self.gym_kwargs,
         )

@@ -91,9 +91,19 @@ class ExperimentConfig:
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
     """Training seeds per arm (the paper: 10)."""
     steps: int = 600
-    """Optimiser steps per training run."""
+    """Optimiser steps per training run (unless `epochs` is set)."""
+    epochs: float | None = None
+    """Train for this many passes over each arm's dataset instead of `steps` (the paper counts epochs): steps =
+    ceil(epochs x frames / batch_size), one training window ending at each frame per epoch."""
     eval_points: int = 3
-    """Checkpoints evaluated per run, evenly spaced, the last one at `steps`."""
+    """Checkpoints evaluated per run, evenly spaced, the last one at the final step. The reported ("selected")
+    checkpoint of each run is its best on the training suite (the paper's early stopping), never chosen by the
+    unseen suite."""
+    baselines: list[str] | None = None
+    """Untrained arms evaluated on the same suites, levels and episodes: "random" (uniform over the env's actions)
+    and "random-moves" (uniform over the expert's moves); None: both for maze/heist, "random" for peg."""
+    eval_loop: str = "compact"
+    """"compact" (LeRobot's episodes, without policy compute on finished envs) or "lerobot" (its eval_policy_all)."""
     batch_size: int = 16
     """Training windows per batch."""
     history: int = 16
@@ -147,6 +157,18 @@ class ExperimentConfig:
         for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "history", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
+        if self.epochs is not None and not self.epochs > 0:
+            raise ValueError(f"epochs={self.epochs} must be > 0 (or unset, to train for `steps`)")
+        if self.baselines is None:
+            self.baselines = ["random"] if self.game == "peg" else list(BASELINES)
+        for name in self.baselines:
+            if name not in BASELINES:
+                raise ValueError(f"baseline {name!r} is not valid; choose from {list(BASELINES)}")
+        if self.game == "peg" and "random-moves" in self.baselines:
+            raise ValueError("baseline 'random-moves' is for maze/heist; peg's expert moves are the whole action "
+                             "box, which is 'random'")
+        if self.eval_loop not in EVAL_LOOPS:
+            raise ValueError(f"eval_loop={self.eval_loop!r} is not valid; choose one of {list(EVAL_LOOPS)}")
         for name, choices in (("image_encoder", IMAGE_ENCODERS), ("rollout_memory", ROLLOUT_MEMORIES)):
             if getattr(self, name) not in choices:  # the policy's own choices, checked before anything runs
                 raise ValueError(f"{name}={getattr(self, name)!r} is not valid; choose one of {list(choices)}")
@@ -162,6 +184,8 @@ class ExperimentConfig:
 
 
 GAMES = ("maze", "heist", "peg")
+BASELINES = ("random", "random-moves")
+EVAL_LOOPS = ("compact", "lerobot")
 
 
 def _peg_split(k: int) -> list[str]:
@@ -197,16 +221,17 @@ PRESETS: dict[str, list[str]] = {
         "--history=4", "--hidden_dim=16", "--impala_channels=[4,8,8]", "--lr=1e-3", "--eval_episodes=6",
         "--eval_batch_size=6",
     ],
-    # The paper's protocol (200 levels, 20 demonstrations per level, 10 seeds, its hyperparameters): a GPU job.
+    # The paper's protocol (200 levels, 20 demonstrations per level, 10 seeds, its hyperparameters, 40 epochs as
+    # its Table 8): a GPU job.
     "maze-paper": [
         "--game=maze", "--train_levels=0:200", "--unseen_levels=250:max", "--arms=[informed,blindfolded]",
-        "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--steps=40000", "--eval_points=10",
+        "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--epochs=40", "--eval_points=10",
         "--batch_size=256", "--history=32", "--hidden_dim=1024", "--lr=1e-5", "--eval_episodes=100",
         "--device=cuda", "--num_workers=8",
     ],
     "heist-paper": [
         "--game=heist", "--train_levels=0:200", "--unseen_levels=250:max", "--arms=[informed,blindfolded]",
-        "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--steps=40000", "--eval_points=10",
+        "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--epochs=40", "--eval_points=10",
         "--batch_size=128", "--history=32", "--hidden_dim=1024", "--lr=1e-5", "--eval_episodes=100",
         "--device=cuda", "--num_workers=8",
     ],
@@ -214,7 +239,7 @@ PRESETS: dict[str, list[str]] = {
     "maze-100": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=250:max",
         "--arms=[informed,informed-ext,blindfolded]", "--episodes_per_level=20", "--seeds=[0,1,2,3,4]",
-        "--steps=20000", "--eval_points=8", "--batch_size=256", "--history=32", "--hidden_dim=1024",
+        "--epochs=40", "--eval_points=8", "--batch_size=256", "--history=32", "--hidden_dim=1024",
         "--lr=1e-5", "--eval_episodes=100", "--device=cuda", "--num_workers=8",
     ],
     # Peg: train on k shapes, test on the rest (paper Figs. 6 and 8).

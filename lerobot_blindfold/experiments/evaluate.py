@@ -1,8 +1,13 @@
-"""Evaluate a ``blindfolded_bc`` checkpoint on an env config's suites, by lerobot-eval's own code path.
+"""Evaluate ``blindfolded_bc`` checkpoints, and the random baselines, on an env config's suites.
 
-The same calls ``lerobot-eval`` makes (``make_env``, ``make_policy``, ``make_pre_post_processors``,
-``eval_policy_all``), minus its video rendering, so the scores are what ``lerobot-eval --policy.path=...``
-reports; running in-process saves the CLI's start-up for the many checkpoints of an experiment.
+The same pieces ``lerobot-eval`` uses (``make_env``, ``make_policy``, ``make_pre_post_processors``, the env
+processors) and, with ``loop="lerobot"``, its own ``eval_policy_all``; the default ``loop="compact"`` is
+``rollout.eval_policy_compact``, the same episodes without policy compute on finished envs. Running in-process
+saves the CLI's start-up; one process evaluates all the checkpoints it is given.
+
+Baselines (``evaluate_baseline``) play the same suites, seeds and episodes with no policy: ``random`` draws
+uniformly from the env's action space, ``random-moves`` from the expert's moves (maze 4, heist 8; for peg the
+action box, the same as ``random``).
 """
 
 from __future__ import annotations
@@ -13,6 +18,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from lerobot_blindfold.experiments.config import BASELINES, EVAL_LOOPS as LOOPS
+
 
 def suite_shapes(env_cfg: Any) -> dict[str, tuple[str, ...]]:
     """Peg suites' shapes in the order their episodes play them (empty for the games, whose suites are levels)."""
@@ -21,19 +28,81 @@ def suite_shapes(env_cfg: Any) -> dict[str, tuple[str, ...]]:
     return {"train_shapes": env_cfg.train_shape_list, "unseen_shapes": env_cfg.unseen_shape_list}
 
 
+def _episodes(env_cfg: Any, n_episodes: int) -> dict[str, int]:
+    """Episodes per suite: ``n_episodes`` for the games; for peg ``n_episodes`` per shape of the suite."""
+    shapes = suite_shapes(env_cfg)
+    if shapes:
+        return {suite: n_episodes * len(names) for suite, names in shapes.items()}
+    return {"train_levels": n_episodes, "unseen_levels": n_episodes}
+
+
+def _suite_result(env_cfg: Any, suite: str, sum_rewards: list[float], successes: list[bool], seed: int) -> dict:
+    out = {
+        "score": float(np.mean(sum_rewards)),
+        "success": float(np.mean(successes)),
+        "n_episodes": len(successes),
+        "successes": [bool(s) for s in successes],
+        "sum_rewards": [float(r) for r in sum_rewards],
+    }
+    shapes = suite_shapes(env_cfg)
+    if shapes:  # episode j (reset seed seed + j) played shape (seed + j) % k
+        names = shapes[suite]
+        by_shape: dict[str, list[bool]] = {shape: [] for shape in names}
+        for j, success in enumerate(successes):
+            by_shape[names[(seed + j) % len(names)]].append(success)
+        out["per_shape"] = {shape: float(np.mean(v)) if v else 0.0 for shape, v in by_shape.items()}
+    return out
+
+
+def _run_suites(envs: dict, env_cfg: Any, policy: Any, processors: tuple, n_episodes: int, seed: int,
+                loop: str, timings: dict[str, float] | None) -> dict[str, Any]:
+    from lerobot.scripts.lerobot_eval import eval_policy_all
+
+    from lerobot_blindfold.experiments.rollout import eval_policy_compact
+
+    if loop not in LOOPS:
+        raise ValueError(f"loop={loop!r} is not valid; choose one of {list(LOOPS)}")
+    env_pre, env_post, pre, post = processors
+    episodes = _episodes(env_cfg, n_episodes)
+    suites = {}
+    for suite, tasks in envs.items():  # one suite at a time: peg suites differ in length
+        n = episodes[suite]
+        with torch.no_grad():
+            if loop == "compact":
+                r = eval_policy_compact(tasks[0], policy, env_pre, env_post, pre, post, n, seed, timings)
+                rewards, successes = r["sum_rewards"], r["successes"]
+            else:
+                info = eval_policy_all(
+                    envs={suite: tasks}, policy=policy, env_preprocessor=env_pre, env_postprocessor=env_post,
+                    preprocessor=pre, postprocessor=post, n_episodes=n, max_episodes_rendered=0, start_seed=seed,
+                )
+                metrics = [t["metrics"] for t in info["per_task"] if t.get("task_group") == suite][0]
+                rewards, successes = metrics["sum_rewards"], metrics["successes"]
+        suites[suite] = _suite_result(env_cfg, suite, rewards, successes, seed)
+    return suites
+
+
+def _make_envs(env_cfg: Any, n_episodes: int, batch_size: int) -> dict:
+    from lerobot.envs.factory import make_env
+
+    return make_env(env_cfg, n_envs=min(batch_size, max(_episodes(env_cfg, n_episodes).values())),
+                    use_async_envs=False)
+
+
 def evaluate_checkpoint(
-    checkpoint: Path, env_cfg: Any, n_episodes: int, batch_size: int, seed: int, device: str = "cpu"
+    checkpoint: Path, env_cfg: Any, n_episodes: int, batch_size: int, seed: int, device: str = "cpu",
+    loop: str = "compact", timings: dict[str, float] | None = None, envs: dict | None = None,
 ) -> dict[str, Any]:
-    """Per-suite score (mean return), success rate and per-episode successes of one checkpoint.
+    """Per-suite score (mean return), success rate and per-episode results of one checkpoint.
 
     For the peg env ``n_episodes`` counts per shape: a suite of k shapes plays k * n_episodes episodes (episode
     j plays shape (seed + j) % k, so each shape equally often) and also reports its success rate per shape.
+    ``envs`` (from an earlier call with the same settings) saves building them again.
     """
     from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.envs.factory import make_env, make_env_pre_post_processors
+    from lerobot.envs.factory import make_env_pre_post_processors
     from lerobot.envs.utils import close_envs
     from lerobot.policies.factory import make_policy, make_pre_post_processors
-    from lerobot.scripts.lerobot_eval import eval_policy_all
     from lerobot.utils.import_utils import register_third_party_plugins
     from lerobot.utils.random_utils import set_seed
 
@@ -42,46 +111,77 @@ def evaluate_checkpoint(
     policy_cfg = PreTrainedConfig.from_pretrained(checkpoint)
     policy_cfg.pretrained_path = Path(checkpoint)
     policy_cfg.device = device
-    shapes = suite_shapes(env_cfg)
-    episodes = {suite: n_episodes * len(names) for suite, names in shapes.items()}  # peg; the games: n_episodes
-    envs = make_env(env_cfg, n_envs=min(batch_size, max(episodes.values(), default=n_episodes)), use_async_envs=False)
+    own_envs = envs is None
+    envs = _make_envs(env_cfg, n_episodes, batch_size) if own_envs else envs
     policy = make_policy(cfg=policy_cfg, env_cfg=env_cfg)
     policy.eval()
-    preprocessor, postprocessor = make_pre_post_processors(
+    pre, post = make_pre_post_processors(
         policy_cfg=policy_cfg, pretrained_path=str(checkpoint),
         preprocessor_overrides={"device_processor": {"device": device}},
     )
     env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
-    suites = {}
-    for suite, tasks in envs.items():  # one suite at a time: peg suites differ in length
-        n = episodes.get(suite, n_episodes)
-        with torch.no_grad():
-            info = eval_policy_all(
-                envs={suite: tasks}, policy=policy, env_preprocessor=env_pre, env_postprocessor=env_post,
-                preprocessor=preprocessor, postprocessor=postprocessor, n_episodes=n,
-                max_episodes_rendered=0, start_seed=seed,
-            )
-        agg = info["per_group"][suite]
-        successes = [bool(s) for t in info.get("per_task", []) if t.get("task_group") == suite
-                     for s in t.get("metrics", {}).get("successes", [])]
-        suites[suite] = {
-            "score": float(agg["avg_sum_reward"]),
-            "success": float(agg["pc_success"]) / 100.0,
-            "n_episodes": int(agg.get("n_episodes", n)),
-            "successes": successes,
-        }
-        if shapes:  # episode j (reset seed seed + j) played shape (seed + j) % k
-            names = shapes[suite]
-            by_shape: dict[str, list[bool]] = {shape: [] for shape in names}
-            for j, success in enumerate(successes):
-                by_shape[names[(seed + j) % len(names)]].append(success)
-            suites[suite]["per_shape"] = {shape: float(np.mean(v)) if v else 0.0 for shape, v in by_shape.items()}
-    close_envs(envs)
+    suites = _run_suites(envs, env_cfg, policy, (env_pre, env_post, pre, post), n_episodes, seed, loop, timings)
+    if own_envs:
+        close_envs(envs)
+    return suites
+
+
+class RandomPolicy:
+    """A baseline for ``eval_policy_compact``: uniform actions, drawn from a seeded stream per active env."""
+
+    def __init__(self, kind: str, env_cfg: Any, action_space: Any, seed: int) -> None:
+        from gymnasium import spaces
+
+        if kind not in BASELINES:
+            raise ValueError(f"baseline {kind!r} is not valid; choose one of {list(BASELINES)}")
+        self.rng = np.random.default_rng(seed)
+        self.box = action_space if isinstance(action_space, spaces.Box) else None
+        self.choices: np.ndarray | None = None
+        if self.box is None:
+            n = int(action_space.n)
+            self.choices = np.arange(n)
+            if kind == "random-moves":  # the expert's moves, in the env's action indices
+                from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS
+
+                game = env_cfg.type.removeprefix("blindfold_")
+                moves = REDUCED_ACTIONS[game]
+                self.choices = np.arange(len(moves)) if env_cfg.action_set == "reduced" else np.asarray(moves)
+
+    def reset(self) -> None:
+        pass
+
+    def keep_envs(self, keep: torch.Tensor) -> None:
+        pass  # stateless
+
+    def select_action(self, batch: dict[str, Any]) -> torch.Tensor:
+        first = next(v for v in batch.values() if isinstance(v, torch.Tensor))
+        n = int(first.shape[0])
+        if self.box is not None:
+            return torch.from_numpy(self.rng.uniform(self.box.low, self.box.high, (n, *self.box.shape)).astype(np.float32))
+        return torch.from_numpy(self.rng.choice(self.choices, size=(n, 1)).astype(np.int64))
+
+
+def evaluate_baseline(
+    kind: str, env_cfg: Any, n_episodes: int, batch_size: int, seed: int, rng_seed: int,
+    envs: dict | None = None,
+) -> dict[str, Any]:
+    """A random baseline's per-suite results on the episodes ``evaluate_checkpoint`` plays with ``seed``."""
+    from lerobot.envs.utils import close_envs
+
+    own_envs = envs is None
+    envs = _make_envs(env_cfg, n_episodes, batch_size) if own_envs else envs
+    env = next(iter(next(iter(envs.values())).values()))
+    policy = RandomPolicy(kind, env_cfg, env.single_action_space, rng_seed)
+    identity = (lambda x: x,) * 4
+    suites = _run_suites(envs, env_cfg, policy, identity, n_episodes, seed, "compact", None)
+    if own_envs:
+        close_envs(envs)
     return suites
 
 
 def main(argv: list[str] | None = None) -> None:
-    """One checkpoint in its own single-threaded process (the experiment runs several side by side)."""
+    """Checkpoints (or baselines) in one single-threaded process: ``CKPT OUT [CKPT OUT ...]``, where a CKPT of
+    ``baseline:KIND:RNG_SEED`` is a random baseline. Each result is written atomically as it is done."""
     import argparse
     import json
 
@@ -89,9 +189,8 @@ def main(argv: list[str] | None = None) -> None:
 
     import lerobot_blindfold.envs.configs  # noqa: F401  (registers the env types)
 
-    ap = argparse.ArgumentParser(description="Evaluate a blindfolded_bc checkpoint on an env config's suites")
-    ap.add_argument("checkpoint", type=Path)
-    ap.add_argument("out", type=Path, help="where to write the per-suite results (JSON)")
+    ap = argparse.ArgumentParser(description="Evaluate blindfolded_bc checkpoints on an env config's suites")
+    ap.add_argument("pairs", nargs="+", help="CHECKPOINT OUT pairs (CHECKPOINT may be baseline:KIND:RNG_SEED)")
     ap.add_argument("--env-json", required=True,
                     help='the env config as JSON, e.g. \'{"type": "blindfold_maze", "train_levels": "0:100"}\'')
     ap.add_argument("--episodes", type=int, default=50, help="per suite (peg: per shape)")
@@ -99,7 +198,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--loop", default="compact", choices=LOOPS)
     args = ap.parse_args(argv)
+    if len(args.pairs) % 2:
+        raise SystemExit(f"error: expected CHECKPOINT OUT pairs, got {len(args.pairs)} paths")
     torch.set_num_threads(args.threads)
     fields = json.loads(args.env_json)
     env_type = fields.pop("type", None)
@@ -107,11 +209,19 @@ def main(argv: list[str] | None = None) -> None:
     if env_type not in choices:
         raise SystemExit(f"error: env type {env_type!r} is not valid; choose one of {choices}")
     env_cfg = EnvConfig.get_choice_class(env_type)(**fields)
-    result = evaluate_checkpoint(args.checkpoint, env_cfg, args.episodes, args.batch_size, args.seed, args.device)
-    tmp = args.out.with_suffix(".tmp")
-    tmp.parent.mkdir(parents=True, exist_ok=True)
-    tmp.write_text(json.dumps(result, indent=1))
-    tmp.replace(args.out)
+    envs = _make_envs(env_cfg, args.episodes, args.batch_size)
+    for what, out in zip(args.pairs[::2], args.pairs[1::2], strict=True):
+        if what.startswith("baseline:"):
+            _, kind, rng_seed = what.split(":")
+            result = evaluate_baseline(kind, env_cfg, args.episodes, args.batch_size, args.seed, int(rng_seed), envs)
+        else:
+            result = evaluate_checkpoint(Path(what), env_cfg, args.episodes, args.batch_size, args.seed,
+                                         args.device, args.loop, envs=envs)
+        out = Path(out)
+        tmp = out.with_suffix(".tmp")
+        tmp.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(result, indent=1))
+        tmp.replace(out)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -52,38 +53,48 @@ def compare(a: list[bool], b: list[bool], scale: float = 10.0) -> dict[str, floa
     }
 
 
+def select_checkpoint(per_step: dict[int, Any], train_suite: str, kind: dict[str, Any]) -> int:
+    """The step of a run's checkpoint reported as final: its best on the training suite (the paper's early
+    stopping on training performance; ties go to the later step). Unseen scores are never read."""
+    return max(per_step, key=lambda step: (_score(per_step[step][train_suite], kind), step))
+
+
 def write_report(
     cfg: ExperimentConfig,
     out: Path,
     roots: dict[str, Path],
     evals: dict[str, dict[int, dict[int, Any]]],
     timings: dict[str, float],
+    baselines: dict[str, dict[int, Any]] | None = None,
+    steps: dict[str, int] | None = None,
 ) -> dict[str, Any]:
     suites, kind = cfg.suites, score_kind(cfg.game)
+    train_suite, unseen = suites
     arms: dict[str, Any] = {}
     for arm in cfg.arm_specs:
         runs = evals.get(arm.name, {})
-        steps = sorted({s for per_seed in runs.values() for s in per_seed})
+        all_steps = sorted({s for per_seed in runs.values() for s in per_seed})
+        demos = dataset_metrics(roots[arm.name])
+        frames = json.loads((roots[arm.name] / "meta" / "info.json").read_text())["total_frames"]
         curves = {
             suite: {
-                "steps": steps,
+                "steps": all_steps,
                 "mean": [_mean_std([_score(runs[sd][s][suite], kind) for sd in runs if s in runs[sd]])[0]
-                         for s in steps],
+                         for s in all_steps],
                 "std": [_mean_std([_score(runs[sd][s][suite], kind) for sd in runs if s in runs[sd]])[1]
-                        for s in steps],
+                        for s in all_steps],
             }
             for suite in suites
         }
-        final = {
-            suite: [_score(runs[sd][max(runs[sd])][suite], kind) for sd in sorted(runs)] for suite in suites
-        }
-        final_episodes = {
-            suite: [x for sd in sorted(runs) for x in runs[sd][max(runs[sd])][suite]["successes"]] for suite in suites
-        }
+        selected = {sd: select_checkpoint(runs[sd], train_suite, kind) for sd in sorted(runs)}
+        chosen = {sd: runs[sd][step] for sd, step in selected.items()}
+        final = {suite: [_score(chosen[sd][suite], kind) for sd in sorted(chosen)] for suite in suites}
+        last = {suite: [_score(runs[sd][max(runs[sd])][suite], kind) for sd in sorted(runs)] for suite in suites}
+        final_episodes = {suite: [x for sd in sorted(chosen) for x in chosen[sd][suite]["successes"]]
+                          for suite in suites}
         per_shape = {  # peg: final success per shape, mean over seeds
-            suite: _mean_per_shape([runs[sd][max(runs[sd])][suite] for sd in sorted(runs)]) for suite in suites
+            suite: _mean_per_shape([chosen[sd][suite] for sd in sorted(chosen)]) for suite in suites
         } if cfg.game == "peg" else {}
-        demos = dataset_metrics(roots[arm.name])
         arms[arm.name] = {
             "expert": arm.expert,
             "radius": arm.radius,
@@ -92,21 +103,43 @@ def write_report(
             "demonstrations": demos["episodes"],
             "demo_success": demos["success"],
             "exploration": demos["summary"],
-            "final_step": max(steps) if steps else None,
+            "train_steps": (steps or {}).get(arm.name, max(all_steps) if all_steps else None),
+            "final_step": max(all_steps) if all_steps else None,
+            "selected_steps": [selected[sd] for sd in sorted(selected)],
             "final_scores": final,
             "final": {suite: _mean_std(final[suite]) for suite in suites},
+            "last": {suite: _mean_std(last[suite]) for suite in suites},
             "final_episode_successes": final_episodes,
             "final_per_shape": per_shape,
             "curves": curves,
+            "training": training_curves(out / "runs" / roots[arm.name].name, sorted(runs)),
+            "frames": frames,
+            "curve_epochs": [s * cfg.batch_size / frames for s in all_steps],
         }
-    comparisons = {}
-    if "informed" in arms:
-        for name, data in arms.items():
-            if name != "informed":
-                comparisons[f"{name} - informed"] = compare(
-                    arms["informed"]["final_episode_successes"][suites[1]],
-                    data["final_episode_successes"][suites[1]], kind["per_success"],
-                )
+    base = {}
+    for name, per_seed in (baselines or {}).items():
+        base[name] = {
+            "scores": {suite: [_score(per_seed[sd][suite], kind) for sd in sorted(per_seed)] for suite in suites},
+            "final": {suite: _mean_std([_score(per_seed[sd][suite], kind) for sd in sorted(per_seed)])
+                      for suite in suites},
+            "episode_successes": {suite: [x for sd in sorted(per_seed) for x in per_seed[sd][suite]["successes"]]
+                                  for suite in suites},
+        }
+    # The best baseline is chosen on the training suite, like everything else; it is untrained, so both suites
+    # estimate the same thing.
+    best = max(base, key=lambda n: base[n]["final"][train_suite][0]) if base else None
+    comparisons, versus_baseline = {}, {}
+    for name, data in arms.items():
+        if name != "informed" and "informed" in arms:
+            comparisons[f"{name} - informed"] = compare(
+                arms["informed"]["final_episode_successes"][unseen], data["final_episode_successes"][unseen],
+                kind["per_success"],
+            )
+        if best is not None:
+            c = compare(base[best]["episode_successes"][unseen], data["final_episode_successes"][unseen],
+                        kind["per_success"])
+            c["above"] = bool(c["diff"] > 0 and c["p_value"] < 0.05)
+            versus_baseline[f"{name} - {best}"] = c
     results = {
         "preset": cfg.preset,
         "output_dir": str(out),
@@ -114,7 +147,10 @@ def write_report(
         "suites": list(suites),
         "score": kind,
         "arms": arms,
+        "baselines": base,
+        "best_baseline": best,
         "unseen_comparisons": comparisons,
+        "unseen_vs_best_baseline": versus_baseline,
         "timings_s": timings,
     }
     (out / "results.json").write_text(json.dumps(results, indent=1))
@@ -122,12 +158,64 @@ def write_report(
     (out / "results.md").write_text(table + "\n")
     plot_scores(results, out / "scores.png")
     plot_exploration(results, out / "exploration.png")
+    plot_training(results, out / "training.png")
     if sum(1 for a in cfg.arm_specs if a.radius is not None) >= 2:
         plot_sweep(results, out / "sweep_radius.png", "radius")
     if sum(1 for a in cfg.arm_specs if a.noise is not None) >= 2:
         plot_sweep(results, out / "sweep_noise.png", "noise")
     print(table)
     return results
+
+
+_LOG_LINE = re.compile(r"\bloss:([-\d.e]+).*?\b(accuracy|action_mse):([-\d.e]+)")
+
+
+def training_curves(runs_dir: Path, seeds: list[int]) -> dict[str, Any]:
+    """Training loss and accuracy (categorical head; action MSE for the Gaussian one) from lerobot-train's logs,
+    mean over seeds, at each logged step (the experiment logs every ``save_freq // 2`` steps)."""
+    per_seed = []
+    for seed in seeds:
+        log = runs_dir / f"seed{seed}.train.log"
+        cfg = runs_dir / f"seed{seed}" / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+        if not log.exists() or not cfg.exists():
+            continue
+        freq = int(json.loads(cfg.read_text())["log_freq"])
+        rows = [m.groups() for m in _LOG_LINE.finditer(log.read_text().replace("\r", "\n"))]
+        per_seed.append([(freq * (i + 1), float(loss), metric, float(value)) for i, (loss, metric, value) in enumerate(rows)])
+    if not per_seed:
+        return {}
+    n = min(len(r) for r in per_seed)
+    return {
+        "steps": [per_seed[0][i][0] for i in range(n)],
+        "loss": [float(np.mean([r[i][1] for r in per_seed])) for i in range(n)],
+        "metric": per_seed[0][0][2] if n else "accuracy",
+        "value": [float(np.mean([r[i][3] for r in per_seed])) for i in range(n)],
+    }
+
+
+def plot_training(results: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    for i, (name, a) in enumerate(results["arms"].items()):
+        t = a.get("training") or {}
+        if not t.get("steps"):
+            continue
+        axes[0].plot(t["steps"], t["loss"], color=f"C{i}", label=name)
+        axes[1].plot(t["steps"], t["value"], color=f"C{i}", label=name)
+        axes[1].set_ylabel(t["metric"].replace("_", " ") + " (training windows)")
+    axes[0].set_ylabel("training loss (NLL)")
+    for ax in axes:
+        ax.set_xlabel("training step")
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=8)
+    fig.suptitle(f"{results['preset']}: lerobot-train's loss and accuracy, mean over seeds")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def markdown(results: dict[str, Any]) -> str:
@@ -138,13 +226,13 @@ def markdown(results: dict[str, Any]) -> str:
         env = BlindfoldPegEnv(train_shapes=cfg["train_shapes"], unseen_shapes=cfg["unseen_shapes"])
         title = (f"## {results['preset']}: peg insertion, train shapes {', '.join(env.train_shape_list)}; "
                  f"unseen shapes {', '.join(env.unseen_shape_list)}")
-        what = (f"Score = insertion success rate (%) after {cfg['steps']} training steps, mean ± std over "
+        what = (f"Score = insertion success rate (%) {_training(cfg)}, mean ± std over "
                 f"{len(cfg['seeds'])} seeds, {cfg['eval_episodes']} attempts per shape and seed. Coverage = yaw "
                 f"travelled / 2 pi; entropy of the yaw histogram (20 bins).")
     else:
         title = (f"## {results['preset']}: {cfg['game']} ({cfg['distribution_mode']}), train levels "
                  f"{cfg['train_levels']}, unseen levels {cfg['unseen_levels']}")
-        what = (f"Score = mean episode return (10 x success rate) after {cfg['steps']} training steps, mean ± std "
+        what = (f"Score = mean episode return (10 x success rate) {_training(cfg)}, mean ± std "
                 f"over {len(cfg['seeds'])} seeds, {cfg['eval_episodes']} episodes per suite and seed.")
     lines = [
         title, "", what, "",
@@ -158,15 +246,31 @@ def markdown(results: dict[str, Any]) -> str:
             f"| {name} | {a['demonstrations']} | {a['demo_success']:.1%} | {ex['steps'][0]:.1f} ± {ex['steps'][1]:.1f} | "
             f"{ex['coverage'][0]:.3f} | {ex['entropy'][0]:.2f} | {tr[0]:.2f} ± {tr[1]:.2f} | {un[0]:.2f} ± {un[1]:.2f} |"
         )
+    for name, b in results.get("baselines", {}).items():
+        tr, un = b["final"][train], b["final"][unseen]
+        lines.append(f"| {name} (baseline, untrained) | | | | | | {tr[0]:.2f} ± {tr[1]:.2f} | {un[0]:.2f} ± {un[1]:.2f} |")
     lines += _per_shape_table(results)
+    lines += ["", "Selected checkpoints (best on the training suite, per seed): " + "; ".join(
+        f"{name} {a['selected_steps']} of {a['train_steps']}" for name, a in results["arms"].items()) + "."]
     where = unseen.replace("_", " ")
-    for name, c in results["unseen_comparisons"].items():
-        lines += [
-            "",
-            f"{where.capitalize()}, {name}: {c['diff']:+.2f} {kind['unit']} (95% CI {c['ci95'][0]:+.2f} to "
-            f"{c['ci95'][1]:+.2f}, two-proportion z-test p = {c['p_value']:.3g}, {c['n'][0]} vs {c['n'][1]} episodes).",
-        ]
+    for name, c in {**results["unseen_comparisons"], **results.get("unseen_vs_best_baseline", {})}.items():
+        lines += ["", f"{where.capitalize()}, {name}: {_difference(c, kind)}"]
+        if "above" in c and not c["above"]:
+            clone = name.split(" - ")[0]
+            lines[-1] += (f" **The {clone} clone is not above the best baseline ({results['best_baseline']}) on "
+                          f"{where}.**")
     return "\n".join(lines)
+
+
+def _training(cfg: dict[str, Any]) -> str:
+    if cfg.get("epochs") is not None:
+        return f"after up to {cfg['epochs']:g} epochs (checkpoint chosen on the training suite)"
+    return f"after up to {cfg['steps']} training steps (checkpoint chosen on the training suite)"
+
+
+def _difference(c: dict[str, Any], kind: dict[str, Any]) -> str:
+    return (f"{c['diff']:+.2f} {kind['unit']} (95% CI {c['ci95'][0]:+.2f} to {c['ci95'][1]:+.2f}, two-proportion "
+            f"z-test p = {c['p_value']:.3g}, {c['n'][0]} vs {c['n'][1]} episodes).")
 
 
 def _per_shape_table(results: dict[str, Any]) -> list[str]:
@@ -194,17 +298,22 @@ def plot_scores(results: dict[str, Any], path: Path) -> None:
     kind = results["score"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for ax, suite in zip(axes, results["suites"], strict=True):
-        for name, a in results["arms"].items():
+        by_epoch = results["config"].get("epochs") is not None
+        for i, (name, a) in enumerate(results["arms"].items()):
             c = a["curves"][suite]
             mean, std = np.array(c["mean"]), np.array(c["std"])
-            ax.plot(c["steps"], mean, marker="o", label=name)
-            ax.fill_between(c["steps"], mean - std, mean + std, alpha=0.2)
+            x = a["curve_epochs"] if by_epoch else c["steps"]
+            ax.plot(x, mean, marker="o", label=name, color=f"C{i}")
+            ax.fill_between(x, mean - std, mean + std, alpha=0.2, color=f"C{i}")
+        for j, (name, b) in enumerate(results.get("baselines", {}).items()):
+            ax.axhline(b["final"][suite][0], ls="--", lw=1.2, color=f"C{len(results['arms']) + j}",
+                       label=f"{name} (baseline)")
         ax.set_title(suite.replace("_", " "))
-        ax.set_xlabel("training step")
+        ax.set_xlabel("epoch (passes over the arm's demonstrations)" if by_epoch else "training step")
         ax.set_ylim(0, kind["max"])
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(kind["label"])
-    axes[1].legend()
+    axes[1].legend(fontsize=8)
     fig.suptitle(f"{results['preset']}: behavioural cloning of informed vs blindfolded experts")
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -111,13 +111,21 @@ class Experiment:
     def run_dir(self, arm: Arm, seed: int) -> Path:
         return self.out / "runs" / self.dataset_dir(arm).name / f"seed{seed}"
 
-    def save_freq(self) -> int:
-        return max(1, self.cfg.steps // self.cfg.eval_points)
+    def steps(self, dataset: Path) -> int:
+        """Training steps of an arm: `steps`, or `epochs` passes over its dataset (one window per frame)."""
+        if self.cfg.epochs is None:
+            return self.cfg.steps
+        frames = json.loads((dataset / "meta" / "info.json").read_text())["total_frames"]
+        return epochs_to_steps(self.cfg.epochs, frames, self.cfg.batch_size)
+
+    def save_freq(self, steps: int) -> int:
+        return max(1, steps // self.cfg.eval_points)
 
     def train(self, arm: Arm, seed: int, dataset: Path) -> Path:
         run = self.run_dir(arm, seed)
         final = run / "checkpoints" / "last" / "pretrained_model"
-        if self.checkpoints(run) and max(self.checkpoints(run)) >= self.cfg.steps:
+        steps = self.steps(dataset)
+        if self.checkpoints(run) and max(self.checkpoints(run)) >= steps:
             return run
         c = self.cfg
         cmd = [
@@ -130,8 +138,8 @@ class Experiment:
             f"--policy.image_encoder={c.image_encoder}",
             f"--policy.freeze_image_encoder={str(c.freeze_image_encoder).lower()}",
             *([f"--policy.resnet_pretrained_path={c.resnet_pretrained_path}"] if c.resnet_pretrained_path else []),
-            f"--batch_size={c.batch_size}", f"--steps={c.steps}", f"--save_freq={self.save_freq()}",
-            f"--log_freq={max(1, self.save_freq() // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
+            f"--batch_size={c.batch_size}", f"--steps={steps}", f"--save_freq={self.save_freq(steps)}",
+            f"--log_freq={max(1, self.save_freq(steps) // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
             "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={run}",
         ]
         if final.exists():  # an interrupted run: continue from its last checkpoint
@@ -156,31 +164,40 @@ class Experiment:
         return out
 
     # -- 3. evaluation ------------------------------------------------------------------------------
-    def evaluate(self, checkpoint: Path, cache: Path) -> dict[str, Any]:
-        """Scores of one checkpoint on both suites (lerobot-eval's code path, single-threaded), cached."""
-        if not cache.exists():
+    def evaluate(self, items: list[tuple[str, Path]]) -> list[dict[str, Any]]:
+        """Scores on both suites of each (checkpoint or ``baseline:KIND:RNG_SEED``, cache file), cached; the
+        missing ones in one single-threaded process (lerobot-eval's pieces; see ``experiments.evaluate``)."""
+        todo = [(what, cache) for what, cache in items if not cache.exists()]
+        if todo:
             c = self.cfg
             cmd = [
-                sys.executable, "-m", "lerobot_blindfold.experiments.evaluate", str(checkpoint), str(cache),
+                sys.executable, "-m", "lerobot_blindfold.experiments.evaluate",
+                *[str(x) for pair in todo for x in pair],
                 f"--env-json={json.dumps(env_fields(self.env_config()))}",
                 f"--episodes={c.eval_episodes}", f"--batch-size={c.eval_batch_size}", f"--seed={c.eval_seed}",
-                f"--device={c.device}",
+                f"--device={c.device}", f"--loop={c.eval_loop}",
             ]
-            log_path = cache.with_suffix(".log")
+            log_path = todo[0][1].with_suffix(".log")
             log_path.parent.mkdir(parents=True, exist_ok=True)
             with open(log_path, "w") as fh:
                 proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=_child_env())
             if proc.returncode != 0:
-                raise RuntimeError(f"evaluation of {checkpoint} failed; see {log_path}")
-        return json.loads(cache.read_text())
+                raise RuntimeError(f"evaluation of {todo[0][0]} ... failed; see {log_path}")
+        return [json.loads(cache.read_text()) for _, cache in items]
 
     def job(self, arm: Arm, seed: int, dataset: Path) -> dict[int, Any]:
         """Train one (arm, seed) and evaluate each of its checkpoints: one worker's share of the experiment."""
         run = self.train(arm, seed, dataset)
-        return {
-            step: self.evaluate(ckpt, self.out / "evals" / self.dataset_dir(arm).name / f"seed{seed}" / f"{step:08d}.json")
-            for step, ckpt in sorted(self.checkpoints(run).items())
-        }
+        ckpts = sorted(self.checkpoints(run).items())
+        evals = self.out / "evals" / self.dataset_dir(arm).name / f"seed{seed}"
+        results = self.evaluate([(str(ckpt), evals / f"{step:08d}.json") for step, ckpt in ckpts])
+        return {step: r for (step, _), r in zip(ckpts, results, strict=True)}
+
+    def baseline_job(self, kind: str) -> dict[int, Any]:
+        """A random baseline, once per training seed (its random stream), on the clones' episodes."""
+        evals = self.out / "evals" / kind
+        results = self.evaluate([(f"baseline:{kind}:{seed}", evals / f"seed{seed}.json") for seed in self.cfg.seeds])
+        return dict(zip(self.cfg.seeds, results, strict=True))
 
     # -- all ----------------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -193,16 +210,28 @@ class Experiment:
         jobs = [(arm, seed) for arm in self.cfg.arm_specs for seed in self.cfg.seeds]
         t0 = time.perf_counter()
         evals: dict[str, dict[int, dict[int, Any]]] = {}
+        baselines: dict[str, dict[int, Any]] = {}
         # Single-threaded workers side by side: on a few cores this beats one multi-threaded run at a time.
         with ThreadPoolExecutor(max_workers=self.cfg.parallel) as pool, \
-                tqdm(total=len(jobs), desc="train (lerobot-train) + evaluate", unit="run") as bar:
-            futures = {pool.submit(self.job, arm, seed, roots[arm.name]): (arm, seed) for arm, seed in jobs}
+                tqdm(total=len(jobs) + len(self.cfg.baselines), desc="train (lerobot-train) + evaluate",
+                     unit="run") as bar:
+            futures = {pool.submit(self.job, arm, seed, roots[arm.name]): (arm.name, seed) for arm, seed in jobs}
+            futures.update({pool.submit(self.baseline_job, kind): (kind, None) for kind in self.cfg.baselines})
             for fut in as_completed(futures):
-                arm, seed = futures[fut]
-                evals.setdefault(arm.name, {})[seed] = fut.result()
+                name, seed = futures[fut]
+                if seed is None:
+                    baselines[name] = fut.result()
+                else:
+                    evals.setdefault(name, {})[seed] = fut.result()
                 bar.update()
         self.timings["train_eval_s"] = time.perf_counter() - t0
-        return write_report(self.cfg, self.out, roots, evals, self.timings)
+        steps = {arm.name: self.steps(roots[arm.name]) for arm in self.cfg.arm_specs}
+        return write_report(self.cfg, self.out, roots, evals, self.timings, baselines, steps)
+
+
+def epochs_to_steps(epochs: float, frames: int, batch_size: int) -> int:
+    """Optimiser steps for `epochs` passes over `frames` training windows (LeRobot samples one window per frame)."""
+    return max(1, math.ceil(epochs * frames / batch_size))
 
 
 def env_config(cfg: ExperimentConfig) -> BlindfoldMazeEnv | BlindfoldHeistEnv | BlindfoldPegEnv:

@@ -25,6 +25,7 @@ Version: v0 (Procgen 0.10.7 semantics).
 from __future__ import annotations
 
 import secrets
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -169,6 +170,7 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         task: str | None = None,
         max_episode_steps: int | None = None,
         freeze_finished: bool = False,
+        render_size: int = RENDER_SIZE,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r} is not valid; choose one of [None, 'rgb_array']")
@@ -192,6 +194,9 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
         self._needs_reset = True
+        if not isinstance(render_size, (int, np.integer)) or not 16 <= render_size <= 2048:
+            raise ValueError(f"render_size={render_size!r} must be an integer in [16, 2048] (pixels)")
+        self.render_size = int(render_size)
         self.freeze_finished = bool(freeze_finished)
         # freeze_finished: which envs ended, and what their ending step returned (replayed until reset).
         self._frozen = np.zeros(num_envs, dtype=bool)
@@ -273,13 +278,13 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode != "rgb_array":
             return None
-        return tuple(self.core.render(i, RENDER_SIZE) for i in range(self.num_envs))
+        return tuple(self.core.render(i, self.render_size) for i in range(self.num_envs))
 
-    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
-        """``VectorEnv.call`` as Sync/AsyncVectorEnv offer it (LeRobot's rollout uses it)."""
+    def call(self, name: str, *args: Any, **kwargs: Any) -> Any:
+        """``VectorEnv.call`` as Sync/AsyncVectorEnv offer it (LeRobot's rollout uses it). ``call("render")`` is
+        a lazy sequence: LeRobot keeps the first few envs' frames, so only those are drawn."""
         if name == "render":
-            frames = tuple(self.core.render(i, RENDER_SIZE) for i in range(self.num_envs))
-            return frames
+            return _LazyFrames(self.core, self.num_envs, self.render_size)
         value = getattr(self, name)
         if callable(value):
             value = value(*args, **kwargs)
@@ -290,6 +295,23 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
         if name in ("walls", "agent_cell", "goal_cell", "agent_pixel", "keys", "doors", "has_keys"):
             return getattr(self.core, name)
         raise AttributeError(name)
+
+
+class _LazyFrames(Sequence):
+    """The ``render_size`` views of a vector env's games, each drawn when it is read."""
+
+    def __init__(self, core: GameCore, n: int, size: int) -> None:
+        self.core, self.n, self.size = core, n, size
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, i: int | slice) -> Any:
+        if isinstance(i, slice):
+            return tuple(self.core.render(j, self.size) for j in range(*i.indices(self.n)))
+        if not -self.n <= i < self.n:
+            raise IndexError(i)
+        return self.core.render(i % self.n, self.size)
 
 
 class ProcgenEnv(gym.Env):

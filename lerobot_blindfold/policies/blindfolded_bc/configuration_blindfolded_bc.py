@@ -55,6 +55,9 @@ class BlindfoldedBCConfig(PreTrainedConfig):
     """Output size of the MLP over the concatenated state vectors (`observation.state`, ...)."""
     gru_layers: int = 1
     """Number of stacked GRU layers (paper: 1)."""
+    channels_last: bool = True
+    """Run the image encoder on NHWC (channels-last) tensors. Same network and weights; on the CPU the IMPALA
+    encoder's max-pools and small convolutions run about 2x faster forward, 1.4x forward+backward than NCHW."""
     resnet_pretrained_path: str | None = None
     """Local file with torchvision-layout ResNet-10 weights (never downloaded)."""
     freeze_image_encoder: bool = False

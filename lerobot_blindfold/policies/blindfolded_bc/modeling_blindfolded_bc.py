@@ -18,7 +18,6 @@ import torch.nn.functional as F  # noqa: N812
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
-from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
 
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
 from lerobot_blindfold.policies.blindfolded_bc.encoders import (
@@ -75,6 +74,8 @@ class BlindfoldedBCModel(nn.Module):
             for key in self.image_keys:
                 img = batch[key]
                 img = img.reshape(b * t, *img.shape[-3:]).to(torch.float32)
+                if self.config.channels_last:
+                    img = img.contiguous(memory_format=torch.channels_last)
                 parts.append(self.image_encoder(img).view(b, t, -1))
         if self.state_encoder is not None:
             states = [batch[k].reshape(b, t, d).to(torch.float32) for k, d in zip(self.state_keys, self.state_dims)]
@@ -84,8 +85,10 @@ class BlindfoldedBCModel(nn.Module):
     def unroll(self, x: Tensor, valid: Tensor | None) -> Tensor:
         """Run the GRU over `(B, T, E)` from a zero state; invalid (padded) steps neither read nor update the state.
 
-        Valid steps of each row are moved to the front (time order kept), packed, run, and scattered back; the
-        outputs at padded positions are left zero and must be masked out by the caller.
+        Valid steps of each row are moved to the front (time order kept) and the GRU runs over the whole window
+        at once: the recurrence is causal, so the outputs of the valid (front) steps never see the padded steps
+        behind them. The outputs are scattered back; those at padded positions are zeroed and must be masked out by
+        the caller. (One fused GRU call, no packing: cheaper than `pack_padded_sequence` on short windows.)
         """
         if valid is None or bool(valid.all()):
             return self.gru(x)[0]
@@ -93,8 +96,7 @@ class BlindfoldedBCModel(nn.Module):
         order = torch.argsort((~valid).to(torch.int8), dim=1, stable=True)
         lengths = valid.sum(dim=1)
         compact = torch.gather(x, 1, order.unsqueeze(-1).expand(b, t, e))
-        packed = pack_padded_sequence(compact, lengths.clamp(min=1).cpu(), batch_first=True, enforce_sorted=False)
-        out, _ = pad_packed_sequence(self.gru(packed)[0], batch_first=True, total_length=t)
+        out = self.gru(compact)[0]
         out = out * (torch.arange(t, device=x.device)[None, :] < lengths[:, None]).unsqueeze(-1)
         return torch.zeros_like(out).scatter(1, order.unsqueeze(-1).expand_as(out), out)
 
@@ -144,6 +146,17 @@ class BlindfoldedBCPolicy(PreTrainedPolicy):
         self._hidden = None
         self._window.clear()
         self._batch_size = None
+
+    def keep_envs(self, keep: Tensor) -> None:
+        """Keep only the rows of the recurrent state where `keep` (bool `(B,)`) is True, in order: for an evaluator
+        that stops stepping envs whose episode ended (the next `select_action` gets the remaining rows only)."""
+        keep = keep.to(torch.bool)
+        if self._batch_size is None or keep.shape != (self._batch_size,):
+            raise ValueError(f"keep_envs needs a bool mask of the current {self._batch_size} envs, got {tuple(keep.shape)}")
+        if self._hidden is not None:
+            self._hidden = self._hidden[:, keep.to(self._hidden.device)]
+        self._window = deque((x[keep.to(x.device)] for x in self._window), maxlen=self.config.history)
+        self._batch_size = int(keep.sum())
 
     def _time_layout(self, batch: dict[str, Tensor]) -> tuple[int, int]:
         """(B, T) of a training batch, read from the action (`(B, T)` discrete, `(B, T, A)` continuous)."""

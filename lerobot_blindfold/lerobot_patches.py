@@ -1,0 +1,144 @@
+"""The one home of this package's changes to LeRobot's behaviour, applied when a plugin registers.
+
+Each patch names the LeRobot version it was written against, says why it is needed, and checks that its target
+still exists: a moved target gives a warning and leaves LeRobot as it is (never a crash).
+
+- ``frame_table``: LeRobot 0.6.1 reads every training window frame by frame through ``datasets``' Python
+  formatting (a deep copy of the features per column access, one PNG decode per frame): 11.7 ms per 8-step window
+  of 64x64 frames on one core, 43% of a maze-quick training step. Small image datasets (decoded size under
+  ``LEROBOT_BLINDFOLD_FRAME_TABLE_MB``, default 1024) are decoded once per process into tensors (frames kept as
+  uint8) and windows are read by tensor indexing; every item is bit-identical to LeRobot's (tested). Larger,
+  video, depth or non-tensor datasets keep LeRobot's path.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import warnings
+from typing import Any
+
+import torch
+
+log = logging.getLogger(__name__)
+TESTED_LEROBOT = "0.6.1"
+_APPLIED: set[str] = set()
+
+
+class FrameTable:
+    """A ``datasets.Dataset`` (with LeRobot's torch transform) held as tensors: the row, column and row-list
+    lookups ``DatasetReader`` makes, answered by indexing; anything else goes to the wrapped dataset."""
+
+    CHUNK = 1024
+
+    def __init__(self, dataset: Any, columns: dict[str, torch.Tensor], images: set[str]) -> None:
+        self._dataset = dataset
+        self._columns = columns
+        self._images = images
+
+    @classmethod
+    def build(cls, dataset: Any, budget_bytes: int) -> FrameTable | None:
+        """The table, or None when the dataset holds something it does not keep exactly or is over budget."""
+        from PIL import Image
+
+        n = len(dataset)
+        if n == 0:
+            return None
+        first = dataset[0]
+        images = set()
+        for key, value in first.items():
+            if not isinstance(value, torch.Tensor):
+                return None  # strings, dicts, None: LeRobot's path
+            if value.dtype == torch.float32 and value.ndim == 3 and value.shape[0] == 3:
+                raw = dataset.with_format(None)[0][key]
+                if not isinstance(raw, Image.Image) or raw.mode != "RGB":
+                    return None
+                images.add(key)
+        size = sum(int(v.numel()) * (1 if k in images else v.element_size()) for k, v in first.items()) * n
+        if size > budget_bytes:
+            return None
+        parts: dict[str, list[torch.Tensor]] = {k: [] for k in first}
+        for start in range(0, n, cls.CHUNK):
+            batch = dataset[start : min(n, start + cls.CHUNK)]
+            for key in parts:
+                block = torch.stack(batch[key])
+                if key in images:  # ToTensor's x / 255, stored back as the exact uint8
+                    block = block.mul(255).round_().to(torch.uint8)
+                parts[key].append(block)
+        return cls(dataset, {k: torch.cat(v) for k, v in parts.items()}, images)
+
+    def _value(self, key: str, index: Any) -> torch.Tensor:
+        value = self._columns[key][index]
+        if key in self._images:
+            value = value.to(torch.float32).div(255)  # ToTensor's own conversion: bit-identical
+        return value
+
+    def __len__(self) -> int:
+        return len(self._dataset)
+
+    def __getitem__(self, key: Any) -> Any:
+        if isinstance(key, str):
+            return _Column(self, key)
+        if isinstance(key, (int, torch.Tensor)) or hasattr(key, "__index__"):
+            return {k: self._value(k, int(key)) for k in self._columns}
+        if isinstance(key, (list, tuple)):
+            index = torch.as_tensor(list(key), dtype=torch.long)
+            return {k: list(self._value(k, index).unbind(0)) for k in self._columns}
+        return self._dataset[key]
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.__dict__["_dataset"], name)
+
+
+class _Column:
+    def __init__(self, table: FrameTable, key: str) -> None:
+        self.table, self.key = table, key
+
+    def __getitem__(self, index: Any) -> Any:
+        if isinstance(index, (list, tuple)):
+            return list(self.table._value(self.key, torch.as_tensor(list(index), dtype=torch.long)).unbind(0))
+        return self.table._value(self.key, index)
+
+    def __len__(self) -> int:
+        return len(self.table)
+
+
+def _frame_table() -> None:
+    from lerobot.datasets.dataset_reader import DatasetReader
+
+    original = DatasetReader.get_item
+    if getattr(original, "_blindfold_frame_table", False):
+        return
+
+    def get_item(self: Any, idx: Any) -> dict:
+        if not getattr(self, "_blindfold_table_tried", False):
+            self._blindfold_table_tried = True
+            budget = int(float(os.environ.get("LEROBOT_BLINDFOLD_FRAME_TABLE_MB", "1024")) * 2**20)
+            if self.hf_dataset is not None and not self._meta.video_keys and budget > 0:
+                table = FrameTable.build(self.hf_dataset, budget)
+                if table is not None:
+                    self.hf_dataset = table
+        return original(self, idx)
+
+    get_item._blindfold_frame_table = True  # type: ignore[attr-defined]
+    DatasetReader.get_item = get_item
+
+
+PATCHES = {"frame_table": _frame_table}
+
+
+def apply() -> None:
+    """Apply every patch once; warn (and skip it) when its target is not where LeRobot TESTED_LEROBOT had it."""
+    from importlib.metadata import version
+
+    installed = version("lerobot")
+    for name, patch in PATCHES.items():
+        if name in _APPLIED:
+            continue
+        try:
+            patch()
+        except (ImportError, AttributeError) as err:
+            warnings.warn(f"lerobot_blindfold: patch {name!r} skipped on lerobot {installed} (written for "
+                          f"{TESTED_LEROBOT}): {err}", stacklevel=2)
+            continue
+        _APPLIED.add(name)

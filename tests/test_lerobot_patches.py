@@ -1,0 +1,72 @@
+"""The package's LeRobot patches: applied by the plugins, exact, and skipped with a warning when a target moved."""
+
+from __future__ import annotations
+
+import importlib
+
+import pytest
+import torch
+from lerobot.datasets.dataset_reader import DatasetReader
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from lerobot_blindfold import lerobot_patches
+from lerobot_blindfold.blindfolds.config import LocalViewConfig
+from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+from lerobot_blindfold.experts.config import BlindfoldedExpertConfig
+from lerobot_blindfold.lerobot_patches import FrameTable
+from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
+
+WINDOW = {"observation.image": [k / 15 for k in range(-5, 1)], "action": [k / 15 for k in range(-5, 1)]}
+
+
+@pytest.fixture(scope="module")
+def maze_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("patch") / "maze"
+    Recorder(RecordConfig(
+        env=BlindfoldMazeEnv(train_levels="0:4"), expert=BlindfoldedExpertConfig(), blindfold=LocalViewConfig(),
+        dataset=RecordDatasetConfig(repo_id="local/maze", root=str(root), episodes_per_level=1),
+        keep_failed=False, progress=False,
+    )).run()
+    return root
+
+
+def test_plugins_apply_the_patches() -> None:
+    importlib.import_module("lerobot_policy_blindfolded_bc")
+    assert getattr(DatasetReader.get_item, "_blindfold_frame_table", False)
+    assert "frame_table" in lerobot_patches._APPLIED
+
+
+def test_frame_table_items_are_bit_identical_to_lerobots(maze_root, monkeypatch) -> None:
+    lerobot_patches.apply()
+    fast = LeRobotDataset("local/maze", root=maze_root, delta_timestamps=WINDOW)
+    monkeypatch.setenv("LEROBOT_BLINDFOLD_FRAME_TABLE_MB", "0")
+    slow = LeRobotDataset("local/maze", root=maze_root, delta_timestamps=WINDOW)
+    slow._ensure_reader()._blindfold_table_tried = True  # LeRobot's own path for this one
+    n = len(fast)
+    assert n > 20
+    for i in [*range(0, n, 3), n - 1]:
+        a, b = fast[i], slow[i]
+        assert a.keys() == b.keys()
+        for key in a:
+            if isinstance(a[key], torch.Tensor):
+                assert a[key].dtype == b[key].dtype and a[key].shape == b[key].shape, key
+                assert torch.equal(a[key], b[key]), (i, key)
+            else:
+                assert a[key] == b[key]
+    assert isinstance(fast._ensure_reader().hf_dataset, FrameTable)
+    assert not isinstance(slow._ensure_reader().hf_dataset, FrameTable)
+
+
+def test_frame_table_keeps_lerobots_path_over_budget(maze_root) -> None:
+    ds = LeRobotDataset("local/maze", root=maze_root)
+    assert FrameTable.build(ds._ensure_reader().hf_dataset, budget_bytes=1000) is None
+
+
+def test_a_moved_target_warns_and_is_skipped(monkeypatch) -> None:
+    def moved() -> None:
+        raise AttributeError("DatasetReader has no get_item")
+
+    monkeypatch.setattr(lerobot_patches, "PATCHES", {"moved": moved})
+    with pytest.warns(UserWarning, match="patch 'moved' skipped"):
+        lerobot_patches.apply()
+    assert "moved" not in lerobot_patches._APPLIED
