@@ -1,8 +1,8 @@
 """Evaluation throughput of a ``blindfolded_bc`` checkpoint on maze suites, and where the time goes.
 
-Each row plays the same episodes (suite ``train_levels`` and ``unseen_levels``, ``--episodes`` each, batch
-``--batch``, one core) and counts policy frames (observations ``select_action`` saw) per second of wall time, with
-the time split into env (reset/step), processors (observation conversion, env and policy processors), policy
+Each row plays the same suites (``train_levels`` and ``unseen_levels``, ``--episodes`` each from the same seeds,
+batch ``--batch``, one core) and counts episode frames (steps of episodes not yet ended: the evaluation's work) and
+policy frames (observations ``select_action`` saw) per second of wall time, with the time split into env (reset/step), processors (observation conversion, env and policy processors), policy
 (``select_action``) and the rest of the loop. Variants:
 
 - ``lerobot``: LeRobot's ``eval_policy_all`` (the policy runs on every env until the batch's slowest ends);
@@ -102,10 +102,27 @@ def measure(checkpoint: Path, loop: str, layout: str, args: argparse.Namespace) 
     import lerobot.scripts.lerobot_eval as lerobot_eval
 
     lerobot_eval.preprocess_observation = _timed(lerobot_eval.preprocess_observation, "processors", t)
+    played = [0]  # episode steps: per step, the envs whose episode had not ended (the evaluation's real work)
+
+    def counting(env: Any) -> None:
+        step, reset = env.step, env.reset
+        running = {"mask": None}
+
+        def counted_step(actions: Any) -> Any:
+            out = step(actions)
+            played[0] += int(running["mask"].sum())
+            running["mask"] = running["mask"] & ~(out[2] | out[3])
+            return out
+
+        def counted_reset(**kw: Any) -> Any:
+            out = reset(**kw)
+            running["mask"] = torch.ones(env.num_envs, dtype=torch.bool).numpy()
+            return out
+
+        env.step, env.reset = _timed(counted_step, "env", t), _timed(counted_reset, "env", t)
+
     for tasks in envs.values():
-        env = tasks[0]
-        env.step = _timed(env.step, "env", t)
-        env.reset = _timed(env.reset, "env", t)
+        counting(tasks[0])
     successes = []
     start = time.perf_counter()
     with torch.no_grad():
@@ -124,10 +141,24 @@ def measure(checkpoint: Path, loop: str, layout: str, args: argparse.Namespace) 
                 successes += r["successes"]
     wall = time.perf_counter() - start
     row = {"loop": loop, "layout": layout, "episodes": len(successes), "success": round(sum(successes) / len(successes), 3),
-           "wall_s": round(wall, 1), "policy_frames": frames[0], "frames_per_s": round(frames[0] / wall, 1)}
+           "wall_s": round(wall, 1), "episode_frames": played[0], "episode_frames_per_s": round(played[0] / wall, 1),
+           "policy_frames": frames[0], "policy_frames_per_s": round(frames[0] / wall, 1)}
     row.update({f"{k}_share": round(t[k] / wall, 3) for k in PARTS})
     row["loop_share"] = round(1 - sum(t.values()) / wall, 3)
     return row
+
+
+def older_config(checkpoint: Path) -> Path:
+    """A copy of the checkpoint whose config.json lacks fields added since the parent commit (so its code loads it;
+    they only select code paths it does not have)."""
+    import shutil
+
+    copy = Path(tempfile.mkdtemp()) / "reference_checkpoint"
+    shutil.copytree(checkpoint, copy)
+    cfg = json.loads((copy / "config.json").read_text())
+    cfg.pop("channels_last", None)
+    (copy / "config.json").write_text(json.dumps(cfg, indent=1))
+    return copy
 
 
 def lerobot_eval_rss(python: Path, checkpoint: Path, args: argparse.Namespace) -> float:
@@ -166,7 +197,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     rows = []
     if args.reference_python:
         out = Path(tempfile.mkdtemp()) / "ref.json"
-        subprocess.run([str(args.reference_python), __file__, f"--checkpoint={checkpoint}",
+        subprocess.run([str(args.reference_python), __file__, f"--checkpoint={older_config(checkpoint)}",
                         f"--episodes={args.episodes}", f"--batch={args.batch}", f"--seed={args.seed}",
                         f"--train-levels={args.train_levels}", f"--unseen-levels={args.unseen_levels}",
                         "--variants", "lerobot:nchw", *(["--rss"] if args.rss else []), f"--json={out}",

@@ -36,10 +36,9 @@ def test_plugins_apply_the_patches() -> None:
     assert "frame_table" in lerobot_patches._APPLIED
 
 
-def test_frame_table_items_are_bit_identical_to_lerobots(maze_root, monkeypatch) -> None:
+def test_frame_table_items_are_bit_identical_to_lerobots(maze_root) -> None:
     lerobot_patches.apply()
     fast = LeRobotDataset("local/maze", root=maze_root, delta_timestamps=WINDOW)
-    monkeypatch.setenv("LEROBOT_BLINDFOLD_FRAME_TABLE_MB", "0")
     slow = LeRobotDataset("local/maze", root=maze_root, delta_timestamps=WINDOW)
     slow._ensure_reader()._blindfold_table_tried = True  # LeRobot's own path for this one
     n = len(fast)
@@ -57,9 +56,13 @@ def test_frame_table_items_are_bit_identical_to_lerobots(maze_root, monkeypatch)
     assert not isinstance(slow._ensure_reader().hf_dataset, FrameTable)
 
 
-def test_frame_table_keeps_lerobots_path_over_budget(maze_root) -> None:
+def test_frame_table_keeps_lerobots_path_over_budget(maze_root, monkeypatch) -> None:
     ds = LeRobotDataset("local/maze", root=maze_root)
     assert FrameTable.build(ds._ensure_reader().hf_dataset, budget_bytes=1000) is None
+    lerobot_patches.apply()
+    monkeypatch.setenv("LEROBOT_BLINDFOLD_FRAME_TABLE_MB", "0")  # read when the dataset is first indexed
+    ds[0]
+    assert not isinstance(ds._ensure_reader().hf_dataset, FrameTable)
 
 
 def test_a_moved_target_warns_and_is_skipped(monkeypatch) -> None:

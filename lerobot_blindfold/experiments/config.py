@@ -214,6 +214,14 @@ PRESETS: dict[str, list[str]] = {
         "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=60",
         "--eval_batch_size=60",
     ],
+    # Competent clones on 2 CPU cores (about an hour): maze-quick's data and network, 2000 steps (the informed
+    # clone reaches 10/10 on its training levels by then, the blindfolded one ~9/10), 5 seeds, 5 checkpoints.
+    "maze-cpu": [
+        "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
+        "--episodes_per_level=4", "--seeds=[0,1,2,3,4]", "--steps=2000", "--eval_points=5", "--batch_size=16",
+        "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=60",
+        "--eval_batch_size=60",
+    ],
     # A few minutes: the end-to-end test's preset.
     "maze-tiny": [
         "--game=maze", "--train_levels=0:12", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
