@@ -47,10 +47,10 @@ class _ProcgenEnvConfig(EnvConfig):
     """Flat-colour sprites instead of Procgen's images."""
     action_set: str = "procgen"
     """"procgen": Discrete(15) with Procgen's indices; "reduced": the paper's 4 (maze) / 8 (heist) moves."""
-    render_size: int = 128
+    render_size: int = 96
     """Side (px) of the views lerobot-eval renders into its videos (the observation is 64 px; Procgen's human view
     is 512). lerobot-eval holds every video frame of its first batch in memory, twice: 10 videos of 500 steps are
-    7.9 GB at 512 px, 0.5 GB at 128 px."""
+    7.9 GB at 512 px, 0.28 GB at 96 px."""
     features: dict[str, PolicyFeature] = field(default_factory=_features)
     features_map: dict[str, str] = field(default_factory=_features_map)
 
