@@ -222,6 +222,14 @@ PRESETS: dict[str, list[str]] = {
         "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=60",
         "--eval_batch_size=60",
     ],
+    # Heist on 2 CPU cores (about 80 minutes): maze-cpu's network and steps on 100 levels with 2 demonstrations
+    # each (informed ~40 steps per demonstration, blindfolded ~85: 4 and 2 epochs at 2000 steps).
+    "heist-cpu": [
+        "--game=heist", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
+        "--episodes_per_level=2", "--seeds=[0,1,2,3,4]", "--steps=2000", "--eval_points=5", "--batch_size=16",
+        "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=60",
+        "--eval_batch_size=60",
+    ],
     # A few minutes: the end-to-end test's preset.
     "maze-tiny": [
         "--game=maze", "--train_levels=0:12", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
