@@ -80,6 +80,8 @@ class ExperimentConfig:
     """Peg: shapes of the unseen suite ("rest": every other shape); never overlapping the training shapes."""
     image_size: int = 128
     """Peg: side of the wrist images (px), recorded and evaluated."""
+    peg_max_steps: int = 300
+    """Peg: episode step limit (10 Hz control steps), recording and evaluation (SERL's peg task: 100)."""
     arms: list[str] = field(default_factory=lambda: ["informed", "blindfolded"])
     """Demonstration conditions to compare (see the module docstring)."""
     episodes_per_level: int = 4
@@ -154,7 +156,8 @@ class ExperimentConfig:
             raise ValueError(f"arms {self.arms} repeat a name")
         if any(a.extended for a in self.arm_specs) and not any(a.name == "blindfolded" for a in self.arm_specs):
             raise ValueError("arm 'informed-ext' matches the 'blindfolded' arm's steps; add 'blindfolded' to --arms")
-        for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "history", "eval_episodes"):
+        for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "history", "eval_episodes",
+                     "peg_max_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
         if self.epochs is not None and not self.epochs > 0:
@@ -264,6 +267,15 @@ PRESETS: dict[str, list[str]] = {
     "peg-noise": [
         *PEG_PAPER, "--train_shapes=square,star", "--unseen_shapes=plus,ellipse",
         "--arms=[informed,noise@100,noise@170,noise@200]", "--episodes_per_level=200",
+    ],
+    # Peg on 2 CPU cores (about 80 minutes): train hexagon and star (peg-k2's split), 64 px cameras into an IMPALA
+    # encoder, 50 demonstrations per shape, SERL's short episodes (150 steps: the experts need 20-90), 8 attempts
+    # per shape and checkpoint.
+    "peg-cpu": [
+        "--game=peg", *_peg_split(2), "--image_size=64", "--peg_max_steps=150", "--arms=[informed,blindfolded]",
+        "--episodes_per_level=50", "--seeds=[0,1,2,3,4]", "--steps=1000", "--eval_points=5", "--batch_size=16",
+        "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=8",
+        "--eval_batch_size=32",
     ],
     # A few minutes on a CPU: the peg end-to-end test's preset (small images, short episodes, few steps).
     "peg-tiny": [

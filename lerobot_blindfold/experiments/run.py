@@ -238,7 +238,7 @@ def env_config(cfg: ExperimentConfig) -> BlindfoldMazeEnv | BlindfoldHeistEnv | 
     """The LeRobot env config the experiment records on and evaluates with."""
     if cfg.game == "peg":
         return BlindfoldPegEnv(train_shapes=cfg.train_shapes, unseen_shapes=cfg.unseen_shapes,
-                               image_size=cfg.image_size)
+                               image_size=cfg.image_size, max_steps=cfg.peg_max_steps)
     cls = BlindfoldMazeEnv if cfg.game == "maze" else BlindfoldHeistEnv
     return cls(train_levels=cfg.train_levels, unseen_levels=cfg.unseen_levels,
                distribution_mode=cfg.distribution_mode)
