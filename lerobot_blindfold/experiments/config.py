@@ -268,12 +268,12 @@ PRESETS: dict[str, list[str]] = {
         *PEG_PAPER, "--train_shapes=square,star", "--unseen_shapes=plus,ellipse",
         "--arms=[informed,noise@100,noise@170,noise@200]", "--episodes_per_level=200",
     ],
-    # Peg on 2 CPU cores (about 80 minutes): train hexagon and star (peg-k2's split), 64 px cameras into an IMPALA
+    # Peg on 2 CPU cores (about an hour): train hexagon and star (peg-k2's split), 64 px cameras into an IMPALA
     # encoder, 50 demonstrations per shape, SERL's short episodes (150 steps: the experts need 20-90), 8 attempts
     # per shape and checkpoint.
     "peg-cpu": [
         "--game=peg", *_peg_split(2), "--image_size=64", "--peg_max_steps=150", "--arms=[informed,blindfolded]",
-        "--episodes_per_level=50", "--seeds=[0,1,2,3,4]", "--steps=1000", "--eval_points=5", "--batch_size=16",
+        "--episodes_per_level=50", "--seeds=[0,1,2,3,4]", "--steps=800", "--eval_points=5", "--batch_size=16",
         "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=8",
         "--eval_batch_size=32",
     ],
