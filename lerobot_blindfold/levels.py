@@ -5,7 +5,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-MAX_LEVEL = 2**31 - 1  # Procgen's level seeds live in [0, 2^31 - 1)
+from lerobot_blindfold.procgen.core import MAX_LEVEL
+
 
 _YAML_INT = "tag:yaml.org,2002:int"
 # YAML 1.1's int pattern without its base-60 branch ("10:20" would otherwise be read as 620).

@@ -231,3 +231,21 @@ def test_call_render_draws_only_the_frames_read() -> None:
     assert drawn == [(0, 128), (1, 128)]
     with pytest.raises(ValueError, match="render_size=8"):
         MazeVectorEnv(num_envs=1, render_size=8)
+
+
+@pytest.mark.parametrize("bad", [-5, 2**32 + 3, 3.5, True, "3", [1, 2, 3]])
+def test_reset_rejects_level_seeds_that_are_not_ints_in_range(bad) -> None:
+    env, vec = MazeEnv(num_levels=0, start_level=0), MazeVectorEnv(num_envs=2, num_levels=0, start_level=0)
+    for e in (env, vec):
+        with pytest.raises(ValueError, match="level_seed=|level seeds for [12] envs"):
+            e.reset(options={"level_seed": bad})
+
+
+def test_reset_rejects_unknown_options_and_plays_valid_level_seeds() -> None:
+    env = MazeEnv(num_levels=0, start_level=0)
+    with pytest.raises(ValueError, match=r"reset options \['levl_seed'\] are not valid"):
+        env.reset(options={"levl_seed": 3})
+    assert env.reset(options={"level_seed": np.int64(7)})[1]["level_seed"] == 7
+    vec = MazeVectorEnv(num_envs=2, num_levels=0, start_level=0)
+    assert vec.reset(options={"level_seed": [3, 4]})[1]["level_seed"].tolist() == [3, 4]
+    assert vec.reset(options={"level_seed": 5})[1]["level_seed"].tolist() == [5, 5]

@@ -49,10 +49,15 @@ class LocalViewConfig(BlindfoldConfig):
     radius: float | None = None
     """Visible disc radius as a fraction of the frame width; None: 1/8 for maze, 1/6 for heist (the authors' GUI)."""
 
+    def __post_init__(self) -> None:
+        if self.radius is not None and not self.radius > 0:
+            raise ValueError(f"--blindfold.radius={self.radius!r} must be > 0 (a fraction of the frame width), or "
+                             "left out for the game's default")
+
     def steps(self, game: str) -> list[ProcessorStep]:
         if self.radius is None and game not in DEFAULT_RADIUS:
             raise ValueError(f"local_view has no default radius for {game!r}; games with one: {sorted(DEFAULT_RADIUS)}")
-        return [LocalViewBlindfold(radius=self.radius or DEFAULT_RADIUS[game])]
+        return [LocalViewBlindfold(radius=self.radius if self.radius is not None else DEFAULT_RADIUS[game])]
 
 
 @BlindfoldConfig.register_subclass("noise")
@@ -63,6 +68,10 @@ class NoiseConfig(BlindfoldConfig):
     seed: int = 0
     """Noise seed (the recorder offsets it per episode)."""
 
+    def __post_init__(self) -> None:
+        if not 0 <= self.max_noise <= 255:
+            raise ValueError(f"--blindfold.max_noise={self.max_noise!r} must be in [0, 255]")
+
     def steps(self, game: str) -> list[ProcessorStep]:
         return [NoiseBlindfold(max_noise=self.max_noise, seed=self.seed)]
 
@@ -72,6 +81,10 @@ class NoiseConfig(BlindfoldConfig):
 class HoleMaskConfig(BlindfoldConfig):
     max_noise: int = 0
     """Optional noise on top of the hole mask (0: none)."""
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.max_noise <= 255:
+            raise ValueError(f"--blindfold.max_noise={self.max_noise!r} must be in [0, 255]")
 
     def steps(self, game: str) -> list[ProcessorStep]:
         if game != "peg":

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from lerobot_blindfold.experiments.launch import LAUNCHERS, RayConfig
 from lerobot_blindfold.levels import LevelRange, check_disjoint
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import IMAGE_ENCODERS, ROLLOUT_MEMORIES
 
@@ -135,7 +136,17 @@ class ExperimentConfig:
     device: str = "cpu"
     """Torch device for training and evaluation."""
     parallel: int = 2
-    """Training/evaluation workers side by side, one core each."""
+    """Training/evaluation workers side by side, one core each (the local launcher; a local Ray's CPUs)."""
+    train_launcher: str = "lerobot"
+    """"lerobot" (one lerobot-train process per run) or "accelerate" (``accelerate launch --num_processes=
+    processes_per_run lerobot-train``: one run data-parallel over several processes or GPUs)."""
+    processes_per_run: int = 1
+    """Processes of one run under --train_launcher=accelerate; each gets batch_size / processes_per_run windows, so
+    the global batch stays batch_size."""
+    launcher: str = "local"
+    """"local" (a thread per worker on this machine) or "ray" (Ray tasks, on this machine or a cluster)."""
+    ray: RayConfig = field(default_factory=RayConfig)
+    """--launcher=ray settings (address, resources per job, retries)."""
 
     def __post_init__(self) -> None:
         if self.game not in GAMES:
@@ -177,6 +188,15 @@ class ExperimentConfig:
                 raise ValueError(f"{name}={getattr(self, name)!r} is not valid; choose one of {list(choices)}")
         if self.parallel < 1:
             raise ValueError(f"parallel={self.parallel} must be >= 1")
+        if self.train_launcher not in TRAIN_LAUNCHERS:
+            raise ValueError(f"train_launcher={self.train_launcher!r} is not valid; choose one of {list(TRAIN_LAUNCHERS)}")
+        if self.processes_per_run < 1 or self.batch_size % self.processes_per_run:
+            raise ValueError(f"processes_per_run={self.processes_per_run} must be >= 1 and divide batch_size="
+                             f"{self.batch_size} (each process takes an equal share of the global batch)")
+        if self.processes_per_run > 1 and self.train_launcher != "accelerate":
+            raise ValueError(f"processes_per_run={self.processes_per_run} needs --train_launcher=accelerate")
+        if self.launcher not in LAUNCHERS:
+            raise ValueError(f"launcher={self.launcher!r} is not valid; choose one of {list(LAUNCHERS)}")
         if not self.seeds:
             raise ValueError("seeds must list at least one training seed")
 
@@ -189,6 +209,7 @@ class ExperimentConfig:
 GAMES = ("maze", "heist", "peg")
 BASELINES = ("random", "random-moves")
 EVAL_LOOPS = ("compact", "lerobot")
+TRAIN_LAUNCHERS = ("lerobot", "accelerate")
 
 
 def _peg_split(k: int) -> list[str]:

@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+import draccus
 import numpy as np
 
 from lerobot_blindfold.experiments.config import ExperimentConfig
@@ -143,7 +144,7 @@ def write_report(
     results = {
         "preset": cfg.preset,
         "output_dir": str(out),
-        "config": {k: v for k, v in vars(cfg).items() if k != "arm_specs"},
+        "config": draccus.encode(cfg),
         "suites": list(suites),
         "score": kind,
         "arms": arms,

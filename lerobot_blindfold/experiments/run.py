@@ -21,7 +21,7 @@ import shutil
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +30,7 @@ import draccus
 from lerobot_blindfold.blindfolds.config import BlindfoldConfig, HoleMaskConfig, LocalViewConfig, NoBlindfoldConfig
 from lerobot_blindfold.envs.configs import BlindfoldHeistEnv, BlindfoldMazeEnv, BlindfoldPegEnv
 from lerobot_blindfold.experiments.config import PRESETS, Arm, ExperimentConfig
+from lerobot_blindfold.experiments.launch import Job, child_preexec, run_jobs
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
 
@@ -87,25 +88,11 @@ class Experiment:
         Recorder(cfg).run()  # a finished dataset resumes to "nothing left to do"
         return root
 
-    def record_all(self) -> dict[str, Path]:
-        t0 = time.perf_counter()
-        roots: dict[str, Path] = {}
-        for arm in sorted(self.cfg.arm_specs, key=lambda a: a.extended):  # informed-ext needs blindfolded first
-            per_level = self.cfg.episodes_per_level
-            if arm.extended:
-                per_level = self._extended_episodes(roots)
-            roots[arm.name] = self.record(arm, per_level)
-        self.timings["record_s"] = time.perf_counter() - t0
-        return roots
-
-    def _extended_episodes(self, roots: dict[str, Path]) -> int:
+    def _extended_episodes(self, blindfolded: Path, informed: Path) -> int:
         """Demonstrations per level for informed-ext: enough to reach the blindfolded arm's total steps."""
-        blind = json.loads((roots["blindfolded"] / "meta" / "info.json").read_text())["total_frames"]
-        informed_root = roots.get("informed")
-        if informed_root is None:
-            informed_root = self.record(Arm("informed", "informed"), self.cfg.episodes_per_level)
-        informed = json.loads((informed_root / "meta" / "info.json").read_text())["total_frames"]
-        return max(1, math.ceil(self.cfg.episodes_per_level * blind / max(1, informed)))
+        blind = json.loads((blindfolded / "meta" / "info.json").read_text())["total_frames"]
+        inf = json.loads((informed / "meta" / "info.json").read_text())["total_frames"]
+        return max(1, math.ceil(self.cfg.episodes_per_level * blind / max(1, inf)))
 
     # -- 2. training --------------------------------------------------------------------------------
     def run_dir(self, arm: Arm, seed: int) -> Path:
@@ -128,8 +115,15 @@ class Experiment:
         if self.checkpoints(run) and max(self.checkpoints(run)) >= steps:
             return run
         c = self.cfg
+        launch = [str(Path(sys.executable).with_name("lerobot-train"))]
+        if c.train_launcher == "accelerate":  # one run over processes_per_run processes (DDP)
+            # --multi_gpu is accelerate's torchrun launcher; with --policy.device=cpu each process's Accelerator
+            # joins a gloo group (MULTI_CPU). accelerate's own --cpu flag would start ONE process without MPI.
+            launch = [str(Path(sys.executable).with_name("accelerate")), "launch", "--multi_gpu",
+                      f"--num_processes={c.processes_per_run}", "--num_machines=1", "--mixed_precision=no",
+                      "--dynamo_backend=no", f"--main_process_port={_free_port()}", *launch]
         cmd = [
-            str(Path(sys.executable).with_name("lerobot-train")),
+            *launch,
             f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
             "--policy.type=blindfolded_bc", f"--policy.device={c.device}", "--policy.push_to_hub=false",
             f"--policy.history={c.history}", f"--policy.hidden_dim={c.hidden_dim}",
@@ -138,18 +132,18 @@ class Experiment:
             f"--policy.image_encoder={c.image_encoder}",
             f"--policy.freeze_image_encoder={str(c.freeze_image_encoder).lower()}",
             *([f"--policy.resnet_pretrained_path={c.resnet_pretrained_path}"] if c.resnet_pretrained_path else []),
-            f"--batch_size={c.batch_size}", f"--steps={steps}", f"--save_freq={self.save_freq(steps)}",
+            f"--batch_size={c.batch_size // c.processes_per_run}", f"--steps={steps}", f"--save_freq={self.save_freq(steps)}",
             f"--log_freq={max(1, self.save_freq(steps) // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
             "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={run}",
         ]
         if final.exists():  # an interrupted run: continue from its last checkpoint
-            cmd = [cmd[0], f"--config_path={final / 'train_config.json'}", "--resume=true"]
+            cmd = [*launch, f"--config_path={final / 'train_config.json'}", "--resume=true"]
         elif run.exists():
             shutil.rmtree(run)  # died before its first checkpoint: start over
         run.parent.mkdir(parents=True, exist_ok=True)
         log_path = run.parent / f"{run.name}.train.log"
         with open(log_path, "a") as fh:
-            proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=_child_env())
+            proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=_child_env(), preexec_fn=child_preexec())
         if proc.returncode != 0:
             raise RuntimeError(f"lerobot-train failed for {arm.name} seed {seed}; see {log_path}")
         return run
@@ -180,7 +174,7 @@ class Experiment:
             log_path = todo[0][1].with_suffix(".log")
             log_path.parent.mkdir(parents=True, exist_ok=True)
             with open(log_path, "w") as fh:
-                proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=_child_env())
+                proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=_child_env(), preexec_fn=child_preexec())
             if proc.returncode != 0:
                 raise RuntimeError(f"evaluation of {todo[0][0]} ... failed; see {log_path}")
         return [json.loads(cache.read_text()) for _, cache in items]
@@ -200,33 +194,69 @@ class Experiment:
         return dict(zip(self.cfg.seeds, results, strict=True))
 
     # -- all ----------------------------------------------------------------------------------------
+    def jobs(self) -> list[Job]:
+        """The experiment as jobs, each after the jobs it needs: record each arm (informed-ext after the arms
+        whose lengths it matches), train + evaluate each (arm, seed) after its arm's recording, the baselines."""
+        names = {a.name for a in self.cfg.arm_specs}
+        jobs = [Job(("record", a.name), record_job, (a.name,)) for a in self.cfg.arm_specs if not a.extended]
+        if "informed" not in names and any(a.extended for a in self.cfg.arm_specs):
+            jobs.append(Job(("record", "informed"), record_job, ("informed",)))
+        jobs += [Job(("record", a.name), record_job, (a.name,), after=(("record", "blindfolded"), ("record", "informed")))
+                 for a in self.cfg.arm_specs if a.extended]
+        jobs += [Job(("run", a.name, seed), train_eval_job, (a.name, seed), after=(("record", a.name),), training=True)
+                 for a in self.cfg.arm_specs for seed in self.cfg.seeds]
+        jobs += [Job(("baseline", kind), baseline_job, (kind,)) for kind in self.cfg.baselines]
+        return jobs
+
     def run(self) -> dict[str, Any]:
         from tqdm import tqdm
 
         from lerobot_blindfold.experiments.report import write_report
 
         (self.out / "config.json").write_text(json.dumps(draccus.encode(self.cfg), indent=1))
-        roots = self.record_all()
-        jobs = [(arm, seed) for arm in self.cfg.arm_specs for seed in self.cfg.seeds]
+        cfg = replace(self.cfg, output_dir=str(self.out.resolve()))  # what every job (maybe on another host) reads
+        jobs = self.jobs()
         t0 = time.perf_counter()
-        evals: dict[str, dict[int, dict[int, Any]]] = {}
-        baselines: dict[str, dict[int, Any]] = {}
         # Single-threaded workers side by side: on a few cores this beats one multi-threaded run at a time.
-        with ThreadPoolExecutor(max_workers=self.cfg.parallel) as pool, \
-                tqdm(total=len(jobs) + len(self.cfg.baselines), desc="train (lerobot-train) + evaluate",
-                     unit="run") as bar:
-            futures = {pool.submit(self.job, arm, seed, roots[arm.name]): (arm.name, seed) for arm, seed in jobs}
-            futures.update({pool.submit(self.baseline_job, kind): (kind, None) for kind in self.cfg.baselines})
-            for fut in as_completed(futures):
-                name, seed = futures[fut]
-                if seed is None:
-                    baselines[name] = fut.result()
-                else:
-                    evals.setdefault(name, {})[seed] = fut.result()
-                bar.update()
-        self.timings["train_eval_s"] = time.perf_counter() - t0
-        steps = {arm.name: self.steps(roots[arm.name]) for arm in self.cfg.arm_specs}
+        with tqdm(total=len(jobs), desc=f"record, train, evaluate ({cfg.launcher})", unit="job") as bar:
+            results = run_jobs(cfg, self.out, jobs, bar)
+        self.timings["jobs_s"] = time.perf_counter() - t0
+        roots = {a.name: results[("record", a.name)] for a in cfg.arm_specs}
+        evals: dict[str, dict[int, dict[int, Any]]] = {}
+        for a in cfg.arm_specs:
+            evals[a.name] = {seed: results[("run", a.name, seed)] for seed in cfg.seeds}
+        baselines = {kind: results[("baseline", kind)] for kind in cfg.baselines}
+        steps = {arm.name: self.steps(roots[arm.name]) for arm in cfg.arm_specs}
         return write_report(self.cfg, self.out, roots, evals, self.timings, baselines, steps)
+
+
+def _free_port() -> int:
+    """A free TCP port for one run's DDP rendezvous (several runs may start side by side)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _arm(cfg: ExperimentConfig, name: str) -> Arm:
+    return next((a for a in cfg.arm_specs if a.name == name), None) or Arm.parse(name)
+
+
+def record_job(cfg: ExperimentConfig, arm: str, *matched: Path) -> Path:
+    """Record one arm's dataset (informed-ext: as many demonstrations as the `matched` datasets' lengths need)."""
+    exp = Experiment(cfg)
+    per_level = exp._extended_episodes(*matched) if matched else cfg.episodes_per_level
+    return exp.record(_arm(cfg, arm), per_level)
+
+
+def train_eval_job(cfg: ExperimentConfig, arm: str, seed: int, dataset: Path) -> dict[int, Any]:
+    """Train one (arm, seed) and evaluate each of its checkpoints."""
+    return Experiment(cfg).job(_arm(cfg, arm), seed, dataset)
+
+
+def baseline_job(cfg: ExperimentConfig, kind: str) -> dict[int, Any]:
+    return Experiment(cfg).baseline_job(kind)
 
 
 def epochs_to_steps(epochs: float, frames: int, batch_size: int) -> int:

@@ -13,6 +13,7 @@ import numpy as np
 
 DISTRIBUTION_MODES = ("easy", "hard")
 NUM_ACTIONS = 15  # Procgen's Discrete(15) combos
+MAX_LEVEL = 2**31 - 1  # Procgen's level seeds live in [0, 2^31 - 1)
 
 
 class GameCore(Protocol):

@@ -33,7 +33,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
-from .core import DISTRIBUTION_MODES, NUM_ACTIONS, GameCore
+from .core import DISTRIBUTION_MODES, MAX_LEVEL, NUM_ACTIONS, GameCore
 from .rng import SeedStream, seed_streams
 
 # The paper's action subsets, as Procgen indices (spec §1.4): 1 LEFT, 3 DOWN, 5 UP, 7 RIGHT; 0/2/6/8 diagonals.
@@ -116,6 +116,22 @@ class _Episodes:
         if level_seeds is None:
             level_seeds = np.array([self._draw(int(i)) for i in env_ids], dtype=np.int64)
         self.core.reset(np.asarray(env_ids, dtype=np.int64), np.asarray(level_seeds, dtype=np.int64))
+
+    def level_option(self, options: dict | None) -> np.ndarray | None:
+        """``options["level_seed"]`` (one int, or one per env) checked: ints in [0, 2^31 - 1), no other keys."""
+        if not options:
+            return None
+        unknown = sorted(set(options) - {"level_seed"})
+        if unknown:
+            raise ValueError(f"reset options {unknown} are not valid; the only option is 'level_seed'")
+        raw = options["level_seed"]
+        values = list(raw) if isinstance(raw, (list, tuple, np.ndarray)) else [raw]
+        for v in values:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not 0 <= v < MAX_LEVEL:
+                raise ValueError(f"level_seed={v!r} is not valid; level seeds are integers in [0, {MAX_LEVEL})")
+        if len(values) not in (1, self.num_envs):
+            raise ValueError(f"got {len(values)} level seeds for {self.num_envs} envs")
+        return np.broadcast_to(np.asarray(values, dtype=np.int64), (self.num_envs,)).copy()
 
     # -- actions ------------------------------------------------------------------------------------
     def decode(self, actions: Any) -> np.ndarray:
@@ -215,10 +231,7 @@ class ProcgenVectorEnv(gym.vector.VectorEnv):
             for i, s in zip(ids, seeds, strict=True):
                 if s is not None:
                     self.ep.reseed(int(i), int(s))
-        level_seeds = None
-        if options and "level_seed" in options:
-            level_seeds = np.broadcast_to(np.asarray(options["level_seed"], dtype=np.int64), (self.num_envs,))
-        self.ep.new_levels(ids, level_seeds)
+        self.ep.new_levels(ids, self.ep.level_option(options))
         self.ep.prev_level_seed[:] = self.core.level_seed
         self.ep.prev_level_complete[:] = 0
         self._needs_reset = False
@@ -352,8 +365,7 @@ class ProcgenEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self.ep.reseed(0, int(seed))
-        level = None if not options or "level_seed" not in options else np.array([options["level_seed"]])
-        self.ep.new_levels(np.array([0]), level)
+        self.ep.new_levels(np.array([0]), self.ep.level_option(options))
         self.ep.prev_level_seed[:] = self.core.level_seed
         self.ep.prev_level_complete[:] = 0
         self._done = False

@@ -142,3 +142,71 @@ def discarded_attempts(root: Path) -> list[dict[str, Any]]:
         except json.JSONDecodeError:  # a torn last line from a kill mid-write
             continue
     return out
+
+
+class DatasetLock:
+    """One writer per dataset root: an exclusive ``fcntl.flock`` on ``<parent>/.<name>.lock``, held for the whole
+    recording (the OS drops it when the process dies, even by SIGKILL, so a stale lock never blocks a resume)."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.path = root.parent / f".{root.name}.lock"
+        self._fh: Any = None
+
+    def __enter__(self) -> DatasetLock:
+        import fcntl
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(self.path, "a+")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "unknown"
+            fh.close()
+            raise DatasetBusyError(
+                f"{self.root} is being written by another recorder (pid {holder}, lock {self.path}); "
+                "wait for it to finish or choose another --dataset.root"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        self._fh = fh
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        import fcntl
+
+        fcntl.flock(self._fh, fcntl.LOCK_UN)
+        self._fh.close()
+
+
+class DatasetBusyError(RuntimeError):
+    """Another process holds the dataset's lock."""
+
+
+def check_consistent(root: Path, meta_rows: int) -> None:
+    """Refuse to build on a dataset whose files disagree: every parquet file must have a readable footer, the
+    data files' rows must add up to info.json's total_frames, the episode files' to total_episodes, and
+    blindfold.json must hold one row per episode."""
+    import pyarrow.parquet as pq
+
+    info = json.loads((root / "meta" / "info.json").read_text())
+
+    def rows(sub: str) -> int:
+        total = 0
+        for path in sorted((root / sub).rglob("*.parquet")):
+            try:
+                total += pq.read_metadata(path).num_rows
+            except Exception as err:  # noqa: BLE001  (pyarrow raises several kinds for a torn file)
+                raise ValueError(f"cannot resume {root}: {path.relative_to(root)} is unreadable ({err})") from None
+        return total
+
+    for sub, key in (("data", "total_frames"), ("meta/episodes", "total_episodes")):
+        found = rows(sub)
+        if found != info[key]:
+            raise ValueError(f"cannot resume {root}: {sub}/ holds {found} rows but meta/info.json says {key}={info[key]}")
+    if meta_rows != info["total_episodes"]:
+        raise ValueError(f"cannot resume {root}: meta/blindfold.json lists {meta_rows} episodes but meta/info.json "
+                         f"says total_episodes={info['total_episodes']}")

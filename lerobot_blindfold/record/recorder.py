@@ -14,11 +14,14 @@ only successes. Finished episodes survive a kill: rerun with ``--resume=true`` a
 
 import json
 import logging
+import os
+import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import draccus
 import numpy as np
 from lerobot.configs import parser
 from lerobot.envs.configs import EnvConfig
@@ -29,7 +32,16 @@ from lerobot_blindfold.blindfolds.config import BlindfoldConfig, NoBlindfoldConf
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experts.config import ExpertConfig, InformedExpertConfig
 
-from .journal import Journal, atomic_write_json, drop_snapshot, restore_snapshot, take_snapshot
+from .journal import (
+    DatasetBusyError,
+    DatasetLock,
+    Journal,
+    atomic_write_json,
+    check_consistent,
+    drop_snapshot,
+    restore_snapshot,
+    take_snapshot,
+)
 from .v3_writer import append_episodes
 from .sources import EpisodeSpec, Source, make_source
 
@@ -86,6 +98,7 @@ class RecordConfig:
 
 
 def _describe(cfg: RecordConfig, source: Source) -> dict[str, Any]:
+    """Everything that shapes an episode or its storage; a resume must match it field by field."""
     return {
         "env": source.describe(),
         "expert": {"type": cfg.expert.type, **asdict(cfg.expert)},
@@ -93,7 +106,19 @@ def _describe(cfg: RecordConfig, source: Source) -> dict[str, Any]:
         "keep_failed": cfg.keep_failed,
         "seed": cfg.seed,
         "max_steps": cfg.max_steps,
+        "video": cfg.dataset.video,
     }
+
+
+def _first_difference(ours: Any, theirs: Any, path: str = "") -> tuple[str, Any, Any] | None:
+    """The first field (dotted path) where two descriptions differ, with both values."""
+    if isinstance(ours, dict) and isinstance(theirs, dict):
+        for key in sorted(set(ours) | set(theirs), key=str):
+            found = _first_difference(ours.get(key, "<missing>"), theirs.get(key, "<missing>"), f"{path}.{key}")
+            if found:
+                return found
+        return None
+    return None if ours == theirs else (path.lstrip("."), ours, theirs)
 
 
 class Recorder:
@@ -105,11 +130,12 @@ class Recorder:
         self.source = make_source(cfg.env)
         self.game = self.source.game
         self.description = _describe(cfg, self.source)
+        self.blindfold = cfg.blindfold.pipeline(self.game)  # builds (and so validates) it before any file exists
 
     # -- dataset ------------------------------------------------------------------------------------
     def _open(self) -> dict[str, Any]:
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
+        """The dataset's meta, after checking that a resume builds on a sound dataset recorded the same way;
+        a new dataset is created in a side folder and renamed into place, so a kill leaves nothing half-made."""
         meta_path = self.root / "meta" / META_FILE
         if self.root.exists():
             if not self.cfg.resume:
@@ -121,22 +147,29 @@ class Recorder:
             if not meta_path.exists():
                 raise FileNotFoundError(f"{self.root} is not a lerobot-blindfold dataset (no meta/{META_FILE})")
             meta = json.loads(meta_path.read_text())
-            for key in ("env", "expert", "blindfold"):
-                if meta[key] != self.description[key]:
-                    raise ValueError(
-                        f"cannot resume {self.root}: its {key} config {meta[key]} differs from {self.description[key]}"
-                    )
+            diff = _first_difference(self.description, {k: meta.get(k, "<missing>") for k in self.description})
+            if diff:
+                field_name, ours, theirs = diff
+                raise ValueError(f"cannot resume {self.root}: {field_name} is {ours!r} here but {theirs!r} in the "
+                                 f"dataset; rerun with the dataset's value or choose another --dataset.root")
+            check_consistent(self.root, len(meta["episodes"]))
             return meta
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        staging = self.root.with_name(f".{self.root.name}.creating")
+        if staging.exists():  # a creation that was killed (we hold the lock: nobody else is making it)
+            shutil.rmtree(staging)
         ds = LeRobotDataset.create(
             repo_id=self.cfg.dataset.repo_id,
             fps=self.source.fps,
             features=self.source.features(self.cfg.dataset.video),
-            root=self.root,
+            root=staging,
             use_videos=self.cfg.dataset.video,
         )
         ds.finalize()
         meta = {**self.description, "format": 1, "episodes": []}
-        atomic_write_json(meta_path, meta)
+        atomic_write_json(staging / "meta" / META_FILE, meta)
+        os.replace(staging, self.root)
         return meta
 
     def _flush(self, journal: Journal, meta: dict[str, Any]) -> None:
@@ -217,6 +250,10 @@ class Recorder:
         return arrays, info
 
     def run(self) -> dict[str, Any]:
+        with DatasetLock(self.root):
+            return self._run()
+
+    def _run(self) -> dict[str, Any]:
         meta = self._open()
         journal = Journal(self.root)
         self._flush(journal, meta)  # episodes a killed run had finished
@@ -224,7 +261,7 @@ class Recorder:
         plan = [s for s in self.source.plan(self.cfg.dataset.episodes_per_level, self.cfg.seed) if s.name not in done]
         env = self.source.make_env()
         expert = self.cfg.expert.build(self.game, self.cfg.env.gym_kwargs)
-        blindfold = self.cfg.blindfold.pipeline(self.game)
+        blindfold = self.blindfold
         frames = kept = 0
         start = time.perf_counter()
         bar = tqdm(plan, desc=f"record {self.game} ({self.cfg.expert.type}, {self.cfg.blindfold.type})",
@@ -272,7 +309,14 @@ def record(cfg: RecordConfig) -> dict[str, Any]:
 
 
 def main() -> None:
-    record()
+    try:
+        record()
+    except (DatasetBusyError, FileExistsError, FileNotFoundError, ValueError) as err:
+        raise SystemExit(f"error: {err}") from None
+    except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
+        if isinstance(err.__cause__, ValueError):
+            raise SystemExit(f"error: {err.__cause__}") from None
+        raise
 
 
 if __name__ == "__main__":

@@ -119,9 +119,8 @@ class ProcgenSource:
             "type": self.cfg.type,
             "game": self.game,
             "levels": str(self.levels),
-            "distribution_mode": self.cfg.distribution_mode,
-            "action_set": self.cfg.action_set,
-            "use_backgrounds": self.cfg.use_backgrounds,
+            "fps": self.fps,
+            **self.cfg.gym_kwargs,
         }
 
 

@@ -1,0 +1,173 @@
+"""Where the experiment's jobs run: side by side on this machine (``--launcher=local``, the default) or as Ray
+tasks on a Ray cluster (``--launcher=ray``).
+
+A job is one of: record one arm's demonstrations, train one (arm, seed) and evaluate its checkpoints, evaluate one
+random baseline. Each job is a plain function of the experiment's config; every stage it runs writes its result
+into the output folder atomically and is skipped when that result is already there, so the folder is the single
+source of truth: a killed driver or a lost worker resumes from it (Ray re-runs a job whose worker died).
+Children (lerobot-train, the evaluation process) die with the worker that started them (``child_preexec``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import re
+import signal
+import sys
+import time
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from lerobot_blindfold.experiments.config import ExperimentConfig
+
+LAUNCHERS = ("local", "ray")
+POLL_S = 2.0  # how often the driver refreshes the running trainings' steps
+
+
+@dataclass
+class RayConfig:
+    """``--launcher=ray`` settings."""
+
+    address: str | None = None
+    """None: start a Ray on this machine with `parallel` CPUs; "auto": join the running cluster (``ray start
+    --head`` on one machine, ``ray start --address=HEAD:6379`` on the others); or "HOST:PORT"."""
+    cpus_per_job: float = 1.0
+    """CPUs Ray reserves for each job (each job's processes are single-threaded)."""
+    gpus_per_run: float = 0.0
+    """GPUs Ray reserves for each training job; a fraction lets several runs share one device (0.25: four)."""
+    max_retries: int = 3
+    """Times Ray re-runs a job whose worker died or that failed; it resumes from what is on disk."""
+
+    def __post_init__(self) -> None:
+        if self.cpus_per_job <= 0:
+            raise ValueError(f"ray.cpus_per_job={self.cpus_per_job} must be > 0")
+        if self.gpus_per_run < 0:
+            raise ValueError(f"ray.gpus_per_run={self.gpus_per_run} must be >= 0")
+        if self.max_retries < 0:
+            raise ValueError(f"ray.max_retries={self.max_retries} must be >= 0")
+
+
+# -- children that die with their parent --------------------------------------------------------------------------
+_PR_SET_PDEATHSIG = 1
+_libc = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+
+
+def child_preexec() -> Callable[[], None] | None:
+    """A ``preexec_fn`` that makes a child get SIGTERM when the process that started it dies (even by SIGKILL),
+    so a killed driver or Ray worker leaves no lerobot-train writing into the output folder (Linux only)."""
+    if _libc is None:
+        return None
+    parent = os.getpid()
+    prctl = _libc.prctl
+
+    def preexec() -> None:
+        prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent:  # the parent died before prctl took effect
+            os._exit(1)
+
+    return preexec
+
+
+# -- progress of the running trainings ----------------------------------------------------------------------------
+_STEP = re.compile(rb"(\d+)/(\d+) \[")
+
+
+def training_steps(out: Path, fresh_s: float = 120.0) -> dict[str, tuple[int, int]]:
+    """``{"arm/seedN": (step, steps)}`` of the trainings whose lerobot-train log moved in the last ``fresh_s``
+    seconds and has not finished, read from the tail of the logs (the output folder is shared on a cluster)."""
+    running = {}
+    now = time.time()
+    for log in sorted((out / "runs").glob("*/*.train.log")):
+        try:
+            if now - log.stat().st_mtime > fresh_s:
+                continue
+            with open(log, "rb") as fh:
+                fh.seek(max(0, log.stat().st_size - 4096))
+                matches = _STEP.findall(fh.read())
+        except OSError:
+            continue
+        if matches:
+            step, total = map(int, matches[-1])
+            if step < total:
+                running[f"{log.parent.name}/{log.name.split('.')[0]}"] = (step, total)
+    return running
+
+
+def _describe(running: dict[str, tuple[int, int]]) -> str:
+    return ", ".join(f"{name} {step}/{total}" for name, (step, total) in running.items())
+
+
+# -- the jobs ------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Job:
+    """One unit of work: ``fn(cfg, *args, *results of the jobs named in after)`` (a training job comes after the
+    record job of its arm and gets its dataset path); ``training``: a training run (it reserves `ray.gpus_per_run`, a CPU per process)."""
+
+    key: tuple
+    fn: Callable[..., Any]
+    args: tuple = ()
+    after: tuple = ()
+    training: bool = False
+
+
+def run_local(cfg: ExperimentConfig, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
+    """Run ``jobs`` in dependency order on ``cfg.parallel`` threads, each driving single-threaded children."""
+    results: dict[tuple, Any] = {}
+    waiting = list(jobs)
+    running: dict[Future, Job] = {}
+    with ThreadPoolExecutor(max_workers=cfg.parallel) as pool:
+        while waiting or running:
+            for job in [j for j in waiting if all(k in results for k in j.after)]:
+                waiting.remove(job)
+                running[pool.submit(job.fn, cfg, *job.args, *(results[k] for k in job.after))] = job
+            done, _ = wait(running, timeout=POLL_S, return_when=FIRST_COMPLETED)
+            for fut in done:
+                results[running.pop(fut).key] = fut.result()
+                bar.update()
+            bar.set_postfix_str(_describe(training_steps(out)), refresh=True)
+    return results
+
+
+def run_ray(cfg: ExperimentConfig, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
+    """Run ``jobs`` as Ray tasks: a job's inputs are the object refs of the jobs it comes after, so Ray starts it
+    when they are done; resources per `cfg.ray`; Ray re-runs a job whose worker died (it resumes from disk)."""
+    try:
+        import ray
+    except ImportError:
+        raise SystemExit("error: --launcher=ray needs Ray: pip install 'lerobot-blindfold[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        local = cfg.ray.address is None
+        if local:  # Ray nices its workers (15) to favour its own daemons; here the workers are the experiment
+            os.environ.setdefault("RAY_worker_niceness", "0")
+        ray.init(address=cfg.ray.address, num_cpus=cfg.parallel if local else None,
+                 num_gpus=None, include_dashboard=False, log_to_driver=False,
+                 object_store_memory=200 * 2**20 if local else None)
+    try:
+        refs: dict[tuple, Any] = {}
+        for job in jobs:  # jobs are listed after the jobs they depend on
+            cpus = cfg.ray.cpus_per_job * (cfg.processes_per_run if job.training else 1)  # training: each process
+            task = ray.remote(num_cpus=cpus, num_gpus=cfg.ray.gpus_per_run if job.training else 0,
+                              max_retries=cfg.ray.max_retries, retry_exceptions=True)(job.fn)
+            refs[job.key] = task.remote(cfg, *job.args, *(refs[k] for k in job.after))
+        keys = {ref: key for key, ref in refs.items()}
+        pending, results = list(refs.values()), {}
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1, timeout=POLL_S)
+            for ref in done:
+                results[keys[ref]] = ray.get(ref)
+                bar.update()
+            bar.set_postfix_str(_describe(training_steps(out)), refresh=True)
+        return results
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def run_jobs(cfg: ExperimentConfig, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
+    return (run_ray if cfg.launcher == "ray" else run_local)(cfg, out, jobs, bar)
