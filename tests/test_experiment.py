@@ -76,6 +76,23 @@ def test_tiny_experiment_end_to_end_and_resume(tmp_path) -> None:
     changed = [p for p, t in stamps.items() if p.stat().st_mtime_ns != t]
     assert not changed, changed
 
+    # A rerun whose settings would change what a cached stage holds is refused, naming the field.
+    for flag, field in (("--hidden_dim=64", "hidden_dim"), ("--eval_episodes=4", "eval_episodes"),
+                        ("--unseen_levels=5000:max", "unseen_levels"), ("--episodes_per_level=3", "episodes_per_level")):
+        with pytest.raises(SystemExit, match=rf"cannot resume .*: --{field}=.* here but .* in its config.json"):
+            run_experiment([*TINY, flag, f"--output_dir={out}"])
+    with pytest.raises(SystemExit, match="--steps=4 is fewer than the 8"):
+        run_experiment([*TINY, "--steps=4", f"--output_dir={out}"])
+    assert not [p for p, t in stamps.items() if p.stat().st_mtime_ns != t]
+    # More steps continue every run from its last checkpoint (its earlier checkpoints and evaluations stay).
+    longer = run_experiment([*TINY, "--steps=12", f"--output_dir={out}"])
+    for arm in longer["arms"].values():
+        assert arm["curves"]["train_levels"]["steps"] == [4, 8, 12]
+    log = (out / "runs" / "informed" / "seed0.train.log").read_text()
+    assert "Resuming" in log or "resum" in log.lower()
+    assert (out / "evals" / "informed" / "seed0" / "00000008.json").stat().st_mtime_ns == \
+        stamps[out / "evals" / "informed" / "seed0" / "00000008.json"]
+
 
 def test_presets_and_overrides() -> None:
     cfg = parse_args(["--preset=maze-quick", "--steps=7"])

@@ -32,6 +32,7 @@ from lerobot_blindfold.envs.configs import BlindfoldHeistEnv, BlindfoldMazeEnv, 
 from lerobot_blindfold.experiments.config import PRESETS, Arm, ExperimentConfig
 from lerobot_blindfold.experiments.launch import Job, child_preexec, run_jobs
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
+from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
 
 log = logging.getLogger("lerobot_blindfold.experiment")
@@ -136,8 +137,9 @@ class Experiment:
             f"--log_freq={max(1, self.save_freq(steps) // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
             "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={run}",
         ]
-        if final.exists():  # an interrupted run: continue from its last checkpoint
-            cmd = [*launch, f"--config_path={final / 'train_config.json'}", "--resume=true"]
+        if final.exists():  # an interrupted or extended run: continue from its last checkpoint to `steps`
+            cmd = [*launch, f"--config_path={final / 'train_config.json'}", "--resume=true", f"--steps={steps}",
+                   f"--save_freq={self.save_freq(steps)}"]
         elif run.exists():
             shutil.rmtree(run)  # died before its first checkpoint: start over
         run.parent.mkdir(parents=True, exist_ok=True)
@@ -213,7 +215,35 @@ class Experiment:
 
         from lerobot_blindfold.experiments.report import write_report
 
-        (self.out / "config.json").write_text(json.dumps(draccus.encode(self.cfg), indent=1))
+        with DatasetLock(self.out):  # one driver per output folder; its stages would race otherwise
+            self.check_resume()
+            (self.out / "config.json").write_text(json.dumps(draccus.encode(self.cfg), indent=1))
+            return self._run(tqdm, write_report)
+
+    def check_resume(self) -> None:
+        """Everything cached in the output folder was made with its config.json: refuse a rerun whose settings
+        would change what a cached stage holds, naming the field; seeds, arms, baselines and launchers may change
+        (new stages are made, old ones reused), and more --steps continues every run from its last checkpoint."""
+        path = self.out / "config.json"
+        if not path.exists():
+            return
+        old, new = json.loads(path.read_text()), draccus.encode(self.cfg)
+        for key in sorted(set(old) | set(new)):
+            if key not in RESUMABLE_FIELDS and old.get(key) != new.get(key):
+                raise ValueError(
+                    f"cannot resume {self.out}: --{key}={new.get(key)!r} here but {old.get(key)!r} in its "
+                    "config.json (its datasets, checkpoints or evaluations were made with that); rerun with the "
+                    "old value or choose another --output_dir"
+                )
+        for key in ("steps", "epochs"):
+            if (old.get("epochs") is None) == (key == "steps") and (new.get(key) or 0) < (old.get(key) or 0):
+                raise ValueError(f"cannot resume {self.out}: --{key}={new.get(key)} is fewer than the {old.get(key)} "
+                                 "its runs were trained for; choose another --output_dir")
+        if (old.get("epochs") is None) != (new.get("epochs") is None):
+            raise ValueError(f"cannot resume {self.out}: it was trained by "
+                             f"{'--steps' if old.get('epochs') is None else '--epochs'}; keep that")
+
+    def _run(self, tqdm: Any, write_report: Any) -> dict[str, Any]:
         cfg = replace(self.cfg, output_dir=str(self.out.resolve()))  # what every job (maybe on another host) reads
         jobs = self.jobs()
         t0 = time.perf_counter()
@@ -228,6 +258,12 @@ class Experiment:
         baselines = {kind: results[("baseline", kind)] for kind in cfg.baselines}
         steps = {arm.name: self.steps(roots[arm.name]) for arm in cfg.arm_specs}
         return write_report(self.cfg, self.out, roots, evals, self.timings, baselines, steps)
+
+
+# Settings a rerun on the same output folder may change: they add stages or change how jobs run, never what a
+# cached stage holds (steps/epochs may grow: runs continue). Every other field must match the folder's config.json.
+RESUMABLE_FIELDS = {"preset", "output_dir", "parallel", "launcher", "ray", "train_launcher", "processes_per_run",
+                    "seeds", "arms", "baselines", "steps", "epochs"}
 
 
 def _free_port() -> int:
@@ -296,7 +332,10 @@ def run_experiment(argv: list[str] | None = None) -> dict[str, Any]:
     datasets.disable_progress_bars()
     cfg = parse_args(sys.argv[1:] if argv is None else argv)
     t0 = time.perf_counter()
-    results = Experiment(cfg).run()
+    try:
+        results = Experiment(cfg).run()
+    except (ValueError, DatasetBusyError) as err:  # a refused resume or a busy folder: one line, nothing run
+        raise SystemExit(f"error: {err}") from None
     results["timings_s"]["wall_s"] = time.perf_counter() - t0
     print(f"\nwall time {results['timings_s']['wall_s']:.0f} s; outputs in {results['output_dir']}")
     return results

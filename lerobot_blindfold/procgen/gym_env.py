@@ -51,6 +51,10 @@ def _check_choice(name: str, value: Any, choices: tuple) -> None:
         raise ValueError(f"{name}={value!r} is not valid; choose one of {list(choices)}")
 
 
+# Reset options other code passes that mean nothing here: LeRobot's rollout() marks each new rollout with this.
+PASSED_THROUGH_OPTIONS = ("lerobot_new_rollout",)
+
+
 class _Episodes:
     """Level seeds, timeouts and action decoding for N envs of one core: the logic both envs share."""
 
@@ -121,9 +125,11 @@ class _Episodes:
         """``options["level_seed"]`` (one int, or one per env) checked: ints in [0, 2^31 - 1), no other keys."""
         if not options:
             return None
-        unknown = sorted(set(options) - {"level_seed"})
+        unknown = sorted(set(options) - {"level_seed", *PASSED_THROUGH_OPTIONS})
         if unknown:
             raise ValueError(f"reset options {unknown} are not valid; the only option is 'level_seed'")
+        if "level_seed" not in options:
+            return None
         raw = options["level_seed"]
         values = list(raw) if isinstance(raw, (list, tuple, np.ndarray)) else [raw]
         for v in values:
