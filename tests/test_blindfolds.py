@@ -6,17 +6,9 @@ import numpy as np
 import pytest
 from lerobot.processor import DataProcessorPipeline
 
-from lerobot_blindfold.blindfolds import (
-    HoleMaskBlindfold,
-    LocalViewBlindfold,
-    LocalViewConfig,
-    NoBlindfold,
-    NoiseBlindfold,
-    NoiseConfig,
-    add_noise,
-    disc_mask,
-    local_view,
-)
+from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoiseConfig
+from lerobot_blindfold.blindfolds.masks import add_noise, disc_mask, local_view
+from lerobot_blindfold.blindfolds.steps import HoleMaskBlindfold, LocalViewBlindfold, NoBlindfold, NoiseBlindfold
 
 
 def _frame(h: int = 64, w: int = 64, seed: int = 0) -> np.ndarray:

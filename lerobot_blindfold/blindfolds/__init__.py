@@ -1,11 +1,5 @@
-"""Blindfolds: masks on what the operator sees (never on what is recorded)."""
+"""Blindfolds: masks on what the operator sees (never on what is recorded).
 
-from .config import BlindfoldConfig, HoleMaskConfig, LocalViewConfig, NoBlindfoldConfig, NoiseConfig
-from .masks import add_noise, disc_mask, fill_mask, local_view
-from .steps import HoleMaskBlindfold, LocalViewBlindfold, NoBlindfold, NoiseBlindfold
-
-__all__ = [
-    "BlindfoldConfig", "HoleMaskBlindfold", "HoleMaskConfig", "LocalViewBlindfold", "LocalViewConfig",
-    "NoBlindfold", "NoBlindfoldConfig", "NoiseBlindfold", "NoiseConfig", "add_noise", "disc_mask", "fill_mask",
-    "local_view",
-]
+`masks` (NumPy only) draws them; `steps` wraps them as LeRobot processor steps; `config` is the
+`--blindfold.type=` choice. Import from the submodules, so that a simulator-side user of `masks` never loads LeRobot.
+"""

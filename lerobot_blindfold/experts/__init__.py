@@ -1,9 +1,5 @@
-"""Demonstrators: scripted (informed, blindfolded) and human experts behind one interface."""
+"""Experts: who drives the env while demonstrations are recorded (scripted informed / blindfolded ones, a human).
 
-from .base import Expert, RandomExpert
-from .config import BlindfoldedExpertConfig, ExpertConfig, HumanExpertConfig, InformedExpertConfig, RandomExpertConfig
-
-__all__ = [
-    "BlindfoldedExpertConfig", "Expert", "ExpertConfig", "HumanExpertConfig", "InformedExpertConfig",
-    "RandomExpert", "RandomExpertConfig",
-]
+`base` (NumPy only) holds the `Expert` interface the game-side experts implement; `config` is the
+`--expert.type=` choice (draccus). Import from the submodules, so that a game-side expert never loads draccus.
+"""
