@@ -9,6 +9,11 @@ still exists: a moved target gives a warning and leaves LeRobot as it is (never 
   ``LEROBOT_BLINDFOLD_FRAME_TABLE_MB``, default 1024) are decoded once per process into tensors (frames kept as
   uint8) and windows are read by tensor indexing; every item is bit-identical to LeRobot's (tested). Larger,
   video, depth or non-tensor datasets keep LeRobot's path.
+- ``plugin_errors``: LeRobot's ``parser.wrap`` prints draccus's ``DecodingError`` as one ``error:`` line, but a
+  config's own ``__post_init__`` check (``--policy.history=0``, ``--env.train_levels=10:5``) reaches the user as
+  "Couldn't instantiate class ..." after a long traceback. ``draccus.parse`` is wrapped so that such a
+  ``ValueError`` raised by this project's configs becomes a ``DecodingError`` carrying its own message, which
+  LeRobot then prints as the last line and exits 1 (other errors pass unchanged).
 """
 
 from __future__ import annotations
@@ -124,7 +129,39 @@ def _frame_table() -> None:
     DatasetReader.get_item = get_item
 
 
-PATCHES = {"frame_table": _frame_table}
+def _raised_here(err: BaseException) -> bool:
+    """Whether `err` was raised by this project's code (a plugin config's own validation)."""
+    tb = err.__traceback__
+    last = None
+    while tb is not None:
+        last, tb = tb, tb.tb_next
+    return last is not None and "lerobot_blindfold" in last.tb_frame.f_code.co_filename
+
+
+def _plugin_errors() -> None:
+    import draccus
+    from draccus.utils import DecodingError, ParsingError
+
+    original = draccus.parse
+    if getattr(original, "_blindfold_plugin_errors", False):
+        return
+
+    def parse(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return original(*args, **kwargs)
+        except ParsingError as err:
+            cause: BaseException | None = err.__cause__  # draccus wraps once per nesting level
+            while cause is not None:
+                if isinstance(cause, ValueError) and not isinstance(cause, ParsingError) and _raised_here(cause):
+                    raise DecodingError((), str(cause)) from cause
+                cause = cause.__cause__
+            raise
+
+    parse._blindfold_plugin_errors = True  # type: ignore[attr-defined]
+    draccus.parse = parse
+
+
+PATCHES = {"frame_table": _frame_table, "plugin_errors": _plugin_errors}
 
 
 def apply() -> None:

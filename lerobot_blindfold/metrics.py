@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from lerobot_blindfold.peg.shapes import quat_yaw
 from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv, MazeEnv
 
 
@@ -49,8 +50,7 @@ YAW_BINS = 20  # the paper's histogram of rotation angles
 
 def yaw_metrics(quats_wxyz: np.ndarray) -> dict[str, float]:
     """Peg exploration of one episode from its TCP quaternions (T, 4): yaw travelled / 2 pi, yaw entropy (bits)."""
-    w, x, y, z = np.asarray(quats_wxyz, dtype=np.float64).T
-    return yaw_exploration(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    return yaw_exploration(quat_yaw(quats_wxyz))
 
 
 def yaw_exploration(yaw: np.ndarray) -> dict[str, float]:

@@ -73,3 +73,26 @@ def test_a_moved_target_warns_and_is_skipped(monkeypatch) -> None:
     with pytest.warns(UserWarning, match="patch 'moved' skipped"):
         lerobot_patches.apply()
     assert "moved" not in lerobot_patches._APPLIED
+
+
+@pytest.mark.parametrize(("cli", "args", "message"), [
+    ("lerobot-train", ["--policy.type=blindfolded_bc", "--policy.history=0", "--dataset.repo_id=x/y"],
+     "error: history=0 must be a positive integer"),
+    ("lerobot-eval", ["--env.type=blindfold_maze", "--env.train_levels=10:5", "--policy.path=x"],
+     "error: level range '10:5' is empty or out of [0, 2147483647); write 'lo:hi' with 0 <= lo < hi"),
+    ("lerobot-record", ["--robot.type=blindfolded", "--robot.inner.type=blindfold_sim_maze",
+                        "--teleop.type=blindfold_scripted", "--teleop.expert=foo", "--dataset.repo_id=x/y",
+                        "--dataset.single_task=t"],
+     "error: --teleop.expert='foo' is not valid; choose one of ['informed', 'blindfolded', 'random']"),
+])
+def test_plugin_config_errors_are_the_last_line_of_lerobots_clis(tmp_path, cli, args, message) -> None:
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    proc = subprocess.run([str(Path(sys.executable).with_name(cli)), *args], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines()[-1] == message, proc.stderr[-1500:]
+    assert "Traceback" not in proc.stderr

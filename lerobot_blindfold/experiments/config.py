@@ -289,9 +289,10 @@ PRESETS: dict[str, list[str]] = {
         *PEG_PAPER, "--train_shapes=square,star", "--unseen_shapes=plus,ellipse",
         "--arms=[informed,noise@100,noise@170,noise@200]", "--episodes_per_level=200",
     ],
-    # Peg on 2 CPU cores (about an hour): train hexagon and star (peg-k2's split), 64 px cameras into an IMPALA
-    # encoder, 50 demonstrations per shape, SERL's short episodes (150 steps: the experts need 20-90), 8 attempts
-    # per shape and checkpoint.
+    # Peg on 2 CPU cores: train hexagon and star (peg-k2's split), 64 px cameras into an IMPALA encoder, 50
+    # demonstrations per shape, SERL's short episodes (150 steps: the experts need 20-90), 8 attempts per shape and
+    # checkpoint. Measured: NOT competent (informed 0-25% on its training shapes; README) and about 100 minutes
+    # (per run: 8 min of training, ~2 min per checkpoint's evaluation); kept as the smallest complete peg run.
     "peg-cpu": [
         "--game=peg", *_peg_split(2), "--image_size=64", "--peg_max_steps=150", "--arms=[informed,blindfolded]",
         "--episodes_per_level=50", "--seeds=[0,1,2,3,4]", "--steps=800", "--eval_points=5", "--batch_size=16",

@@ -10,6 +10,8 @@ from typing import Any
 
 import draccus
 
+from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS
+
 from .base import Expert, RandomExpert
 
 # (expert type, game) -> "module:Class"; imported on use so the games' experts load only when needed.
@@ -21,7 +23,7 @@ SCRIPTED: dict[tuple[str, str], str] = {
     ("informed", "peg"): "lerobot_blindfold.peg.experts:InformedPegExpert",
     ("blindfolded", "peg"): "lerobot_blindfold.peg.experts:BlindfoldedPegExpert",
 }
-GAME_MOVES = {"maze": (1, 3, 5, 7), "heist": (0, 1, 2, 3, 5, 6, 7, 8)}
+GAME_MOVES = REDUCED_ACTIONS  # the moves the scripted experts use: the envs' reduced action set
 
 
 def _load(path: str) -> type:

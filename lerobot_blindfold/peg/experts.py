@@ -29,19 +29,10 @@ from lerobot_blindfold.experts.base import Expert
 from .controller import ACTION_SCALE_POS, ACTION_SCALE_ROT
 from .perception import HoleLocator, quat_to_mat
 from .scene import PEG_BELOW_TCP
-from .shapes import BOARD_HEIGHT, SHAPES, fold_yaw, get_shape
+from .shapes import BOARD_HEIGHT, SHAPES, fold_yaw, get_shape, quat_yaw
 
 HOVER = 0.005  # tip height over the board top where the informed expert aligns (m)
 YAW_LIMIT = np.deg2rad(105.0)  # stay inside the env's +-110 deg safety box
-
-
-def _yaw(quat: np.ndarray) -> float:
-    w, x, y, z = quat
-    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
-
-
-def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 def _level(quat: np.ndarray, gain: float = 1.0) -> np.ndarray:
@@ -70,7 +61,7 @@ class InformedPegExpert(Expert):
         period = get_shape(inner.shape).period_deg
         s = np.asarray(view["agent_pos"], dtype=np.float64)
         pos, quat, vel, force = s[:3], s[3:7], s[7:10], s[13:16]
-        yaw_err = float(fold_yaw(_yaw(quat) - hyaw, period))
+        yaw_err = float(fold_yaw(quat_yaw(quat) - hyaw, period))
         xy_err = np.array([hx, hy]) - pos[:2]
         depth = BOARD_HEIGHT - (pos[2] - PEG_BELOW_TCP)  # tip below the board top
         if not self.inserting:
@@ -135,7 +126,7 @@ class BlindfoldedPegExpert(Expert):
     def act(self, view: dict[str, Any], env: Any | None = None) -> np.ndarray:
         s = np.asarray(view["agent_pos"], dtype=np.float64)
         pos, quat, force, torque = s[:3], s[3:7], s[13:16], s[16:19]
-        yaw = _yaw(quat)
+        yaw = quat_yaw(quat)
         tip_z = pos[2] - PEG_BELOW_TCP
         if self.phase == "approach":  # the slot is still in view: refine where it is
             self.locator.update(view, pos, quat_to_mat(quat))

@@ -73,12 +73,6 @@ def prism_vertices(poly: np.ndarray, z0: float, z1: float) -> np.ndarray:
     return np.concatenate([np.column_stack([poly, np.full(n, z0)]), np.column_stack([poly, np.full(n, z1)])])
 
 
-def signed_volume(verts: np.ndarray, faces: np.ndarray) -> float:
-    """Volume of a closed mesh (> 0 when the faces are wound outward)."""
-    a, b, c = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
-    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
-
-
 def board_visual_meshes(hole: np.ndarray, top: float, rim: float = 2e-4, floor: float = 2e-4,
                         disc_radius: float = SLOT_DISC_RADIUS) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """The four visual parts of a board whose top is at height ``top`` (hole frame, table at z = 0)."""

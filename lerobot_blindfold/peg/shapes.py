@@ -251,6 +251,13 @@ def hole_outline(shape: PegShape, clearance: float) -> np.ndarray:
     return offset_outline(shape.outline, clearance)
 
 
+def quat_yaw(quat_wxyz: np.ndarray) -> np.ndarray | float:
+    """Yaw (rad, about world z) of unit quaternions (w, x, y, z): one (4,) or many (..., 4)."""
+    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, dtype=np.float64), -1, 0)
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return float(yaw) if np.ndim(yaw) == 0 else yaw
+
+
 def fold_yaw(error: float | np.ndarray, period_deg: float | None) -> float | np.ndarray:
     """Yaw error (rad) folded into [-period/2, period/2) by the shape's symmetry; 0 for the circle."""
     if period_deg is None:
