@@ -1,0 +1,123 @@
+"""Write a new blindfold and record with it: a cone of sight facing the agent's last move (plus a small lit
+disc around it), as a registered LeRobot processor step and a `--blindfold.type=cone` choice.
+
+    .venv/bin/python examples/custom_blindfold.py [--half-angle 35] [--out outputs/examples/custom_blindfold]
+
+Blindfold design is the paper's open question; this is how to try one. A blindfold is a processor step that
+changes only the operator's observation (the recorder keeps the raw frames), plus a `BlindfoldConfig` choice that
+builds it for a game. The script saves what the operator sees through the cone (`cone.png`), then records with
+`--blindfold.type=cone` through `lerobot-blindfold-record`'s own parser (registered in this process; put the
+classes in a module your command imports to use them from the shell). The informed expert reads the level, not
+the view, so it records fine; our scripted blindfolded expert understands only the `local_view` disc, so a cone
+is for human operators (`--expert.type=human`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry
+from PIL import Image
+
+from lerobot_blindfold.blindfolds.config import BlindfoldConfig
+from lerobot_blindfold.envs.configs import BlindfoldMazeEnv
+from lerobot_blindfold.experts.config import InformedExpertConfig
+from lerobot_blindfold.record.recorder import record
+from lerobot_blindfold.record.sources import make_source
+
+
+@ProcessorStepRegistry.register("example_blindfold_cone")
+@dataclass
+class ConeBlindfold(ObservationProcessorStep):
+    """Black outside a cone from the agent along its last move, except a lit disc of radius `near` around it."""
+
+    half_angle_deg: float = 35.0
+    near: float = 0.07
+    center_key: str = "agent_center"
+    image_key: str = "pixels"
+    _last: np.ndarray | None = field(default=None, init=False, repr=False)
+    _heading: np.ndarray = field(default_factory=lambda: np.array([-1.0, 0.0]), init=False, repr=False)
+
+    def reset(self) -> None:  # the recorder resets the pipeline at every episode: face up again
+        self._last, self._heading = None, np.array([-1.0, 0.0])
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        centre = np.asarray(observation[self.center_key], dtype=np.float64).reshape(2)  # (row, col) fractions
+        if self._last is not None and np.linalg.norm(centre - self._last) > 1e-6:
+            self._heading = (centre - self._last) / np.linalg.norm(centre - self._last)
+        self._last = centre
+        frame = observation[self.image_key].copy()
+        h, w = frame.shape[:2]
+        rc = np.stack(np.meshgrid((np.arange(h) + 0.5) / h, (np.arange(w) + 0.5) / w, indexing="ij"), -1) - centre
+        dist = np.linalg.norm(rc, axis=-1)
+        facing = rc @ self._heading >= np.cos(np.deg2rad(self.half_angle_deg)) * dist
+        frame[~(facing | (dist <= self.near))] = 0
+        observation[self.image_key] = frame
+        return observation
+
+    def transform_features(self, features: dict) -> dict:
+        return features  # a mask never changes a shape
+
+    def get_config(self) -> dict[str, Any]:
+        return {"half_angle_deg": self.half_angle_deg, "near": self.near, "center_key": self.center_key,
+                "image_key": self.image_key}
+
+
+@BlindfoldConfig.register_subclass("cone")
+@dataclass
+class ConeConfig(BlindfoldConfig):
+    half_angle_deg: float = 35.0
+    """Half-angle of the cone of sight (degrees)."""
+
+    def steps(self, game: str) -> list:
+        if game not in ("maze", "heist"):
+            raise ValueError(f"the cone blindfold needs an agent position; {game!r} has none (use hole_mask)")
+        return [ConeBlindfold(half_angle_deg=self.half_angle_deg)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--half-angle", type=float, default=35.0)
+    ap.add_argument("--out", default="outputs/examples/custom_blindfold")
+    args = ap.parse_args()
+    fast = bool(os.environ.get("LEROBOT_BLINDFOLD_EXAMPLES_FAST"))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    # 1. What the operator sees through the cone while the informed expert plays level 1.
+    env_cfg = BlindfoldMazeEnv(train_levels="1:2")
+    source = make_source(env_cfg)
+    env, pipeline = source.make_env(), ConeConfig(args.half_angle).pipeline("maze")
+    expert = InformedExpertConfig().build("maze", env_cfg.gym_kwargs)
+    spec = source.plan(1, 0)[0]
+    obs, views = source.reset(env, spec), []
+    expert.reset(spec.seed)
+    for _ in range(3 if fast else 8):
+        view = pipeline(source.view(env, obs, False))
+        views.append(view["pixels"])
+        obs, _, terminated, truncated, _ = env.step(source.to_env_action(expert.act(view, env)))
+        if terminated or truncated:
+            break
+    Image.fromarray(np.concatenate(views, axis=1)).save(out / "cone.png")
+    print(f"operator's view through the cone, {len(views)} steps -> {out / 'cone.png'}")
+
+    # 2. Record with --blindfold.type=cone through the recorder's command-line parser.
+    root = out / "maze_cone"
+    sys.argv = ["lerobot-blindfold-record", "--env.type=blindfold_maze", f"--env.train_levels=0:{2 if fast else 6}",
+                "--expert.type=informed", "--blindfold.type=cone", f"--blindfold.half_angle_deg={args.half_angle}",
+                "--dataset.repo_id=local/maze_cone", f"--dataset.root={root}", "--progress=false",
+                f"--resume={str(root.exists()).lower()}"]
+    record()
+    meta = json.loads((root / "meta" / "blindfold.json").read_text())
+    print(f"meta/blindfold.json records the blindfold as {meta['blindfold']}; {len(meta['episodes'])} episodes")
+
+
+if __name__ == "__main__":
+    main()
