@@ -14,13 +14,25 @@ still exists: a moved target gives a warning and leaves LeRobot as it is (never 
   "Couldn't instantiate class ..." after a long traceback. ``draccus.parse`` is wrapped so that such a
   ``ValueError`` raised by this project's configs becomes a ``DecodingError`` carrying its own message, which
   LeRobot then prints as the last line and exits 1 (other errors pass unchanged).
+- ``level_ranges_literal``: draccus reads every CLI value as YAML 1.1, which turns ``--env.train_levels=10:20``
+  into the base-60 integer 620. The int resolver of draccus's YAML loaders loses its base-60 branch; no LeRobot
+  option is written that way. (Upstream: draccus would need a YAML 1.2 loader.)
+- ``rebind`` (used by the ``blindfolded`` robot and the ``blindfold_keyboard`` teleoperator, between their
+  connect and disconnect): ``lerobot-record`` shows the operator the very observation it records and starts a
+  global key listener on the arrow keys the games use. Both are module globals of
+  ``lerobot.scripts.lerobot_record`` looked up at call time (``log_visualization_data``,
+  ``init_keyboard_listener``), so the robot rebinds the first to show masked images, the teleoperator the second
+  to keep the arrows for the game. LeRobot would need an operator-view hook in ``record_loop`` to drop them.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import re
+import sys
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -161,7 +173,51 @@ def _plugin_errors() -> None:
     draccus.parse = parse
 
 
-PATCHES = {"frame_table": _frame_table, "plugin_errors": _plugin_errors}
+_YAML_INT = "tag:yaml.org,2002:int"
+# YAML 1.1's int pattern without its base-60 branch ("10:20" would otherwise be read as 620).
+_INT_NO_SEXAGESIMAL = re.compile(
+    r"^(?:[-+]?0b[0-1_]+|[-+]?0[0-7_]+|[-+]?(?:0|[1-9][0-9_]*)|[-+]?0x[0-9a-fA-F_]+)$"
+)
+
+
+def _level_ranges_literal() -> None:
+    """Make LeRobot's CLI (draccus, which reads every value as YAML) keep ``--env.train_levels=10:20`` a string.
+
+    YAML 1.1 resolves ``a:b`` with ``b < 60`` as a base-60 integer; no LeRobot option is written that way, so
+    dropping that branch of the int resolver only stops level ranges from being silently rewritten.
+    """
+    from draccus.parsers import yaml_loader
+    for loader in (yaml_loader.SafeLoaderWithInclusion, yaml_loader.FullLoaderWithInclusion):
+        resolvers = {}
+        for first, entries in loader.yaml_implicit_resolvers.items():
+            kept = [(tag, rx) for tag, rx in entries if tag != _YAML_INT]
+            if len(kept) != len(entries):
+                kept.append((_YAML_INT, _INT_NO_SEXAGESIMAL))
+            resolvers[first] = kept
+        loader.yaml_implicit_resolvers = resolvers
+
+
+PATCHES = {"frame_table": _frame_table, "plugin_errors": _plugin_errors, "level_ranges_literal": _level_ranges_literal}
+
+
+def rebind(module_name: str, name: str, make: Callable[[Any], Any]) -> Callable[[], None] | None:
+    """Replace the global ``name`` of the loaded module ``module_name`` by ``make(original)`` for as long as the
+    caller needs (a robot between connect and disconnect); returns the undo, or None when the module is not
+    loaded or has no such name (then LeRobot is left as it is, with a warning if the module is loaded)."""
+    module = sys.modules.get(module_name)
+    if module is None:
+        return None
+    original = module.__dict__.get(name)
+    if original is None:
+        warnings.warn(f"lerobot_blindfold: {module_name}.{name} not found (written for lerobot {TESTED_LEROBOT}); "
+                      "left as it is", stacklevel=2)
+        return None
+    module.__dict__[name] = make(original)
+
+    def undo() -> None:
+        module.__dict__[name] = original
+
+    return undo
 
 
 def apply() -> None:

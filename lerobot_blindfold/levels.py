@@ -2,37 +2,9 @@
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
 from lerobot_blindfold.procgen.core import MAX_LEVEL
-
-
-_YAML_INT = "tag:yaml.org,2002:int"
-# YAML 1.1's int pattern without its base-60 branch ("10:20" would otherwise be read as 620).
-_INT_NO_SEXAGESIMAL = re.compile(
-    r"^(?:[-+]?0b[0-1_]+|[-+]?0[0-7_]+|[-+]?(?:0|[1-9][0-9_]*)|[-+]?0x[0-9a-fA-F_]+)$"
-)
-
-
-def keep_level_ranges_literal() -> None:
-    """Make LeRobot's CLI (draccus, which reads every value as YAML) keep ``--env.train_levels=10:20`` a string.
-
-    YAML 1.1 resolves ``a:b`` with ``b < 60`` as a base-60 integer; no LeRobot option is written that way, so
-    dropping that branch of the int resolver only stops level ranges from being silently rewritten.
-    """
-    try:
-        from draccus.parsers import yaml_loader
-    except ImportError:
-        return
-    for loader in (yaml_loader.SafeLoaderWithInclusion, yaml_loader.FullLoaderWithInclusion):
-        resolvers = {}
-        for first, entries in loader.yaml_implicit_resolvers.items():
-            kept = [(tag, rx) for tag, rx in entries if tag != _YAML_INT]
-            if len(kept) != len(entries):
-                kept.append((_YAML_INT, _INT_NO_SEXAGESIMAL))
-            resolvers[first] = kept
-        loader.yaml_implicit_resolvers = resolvers
 
 
 @dataclass(frozen=True)
@@ -90,5 +62,3 @@ def check_disjoint(train: LevelRange, unseen: LevelRange) -> None:
             f"(e.g. train 0:200, unseen 250:max)"
         )
 
-
-keep_level_ranges_literal()

@@ -96,3 +96,28 @@ def test_plugin_config_errors_are_the_last_line_of_lerobots_clis(tmp_path, cli, 
     assert proc.returncode == 1
     assert proc.stderr.strip().splitlines()[-1] == message, proc.stderr[-1500:]
     assert "Traceback" not in proc.stderr
+
+
+def test_level_ranges_stay_literal_on_lerobots_cli() -> None:
+    import draccus
+
+    from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+
+    assert "level_ranges_literal" in lerobot_patches._APPLIED
+    assert draccus.parse(BlindfoldMazeEnv, args=["--train_levels=10:20"]).train_levels == "10:20"  # not 620
+
+
+def test_rebind_replaces_a_module_global_until_undone_and_warns_when_it_moved(monkeypatch) -> None:
+    import sys
+    import types
+
+    module = types.ModuleType("fake_lerobot_script")
+    module.show = lambda x: f"shown {x}"
+    monkeypatch.setitem(sys.modules, "fake_lerobot_script", module)
+    undo = lerobot_patches.rebind("fake_lerobot_script", "show", lambda original: lambda x: original(f"masked {x}"))
+    assert module.show("frame") == "shown masked frame"
+    undo()
+    assert module.show("frame") == "shown frame"
+    assert lerobot_patches.rebind("not_loaded_module", "show", lambda o: o) is None
+    with pytest.warns(UserWarning, match="fake_lerobot_script.moved not found"):
+        assert lerobot_patches.rebind("fake_lerobot_script", "moved", lambda o: o) is None

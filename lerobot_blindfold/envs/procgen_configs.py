@@ -14,9 +14,12 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGE
 
+from lerobot_blindfold import lerobot_patches
 from lerobot_blindfold.levels import LevelRange, check_disjoint
 from lerobot_blindfold.procgen.core import DISTRIBUTION_MODES
 from lerobot_blindfold.procgen.gym_env import ACTION_SETS, HeistVectorEnv, MazeVectorEnv, ProcgenVectorEnv
+
+lerobot_patches.apply()  # keeps "--env.train_levels=10:20" a string on every CLI (see lerobot_patches)
 
 
 def _features() -> dict[str, PolicyFeature]:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import functools
 import inspect
 import logging
-import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +29,7 @@ import numpy as np
 from lerobot.robots.robot import Robot
 from lerobot.robots.utils import make_robot_from_config
 
+from lerobot_blindfold.lerobot_patches import rebind
 from lerobot_blindfold.teleop.link import LINK
 from lerobot_blindfold.teleop.window import GameWindow, acquire_window, release_window
 
@@ -71,7 +72,7 @@ class BlindfoldedRobot(Robot):
         self.last_view: dict[str, Any] = {}
         self.views_shown = 0
         self.display_calls = 0
-        self._patches: list[tuple[Any, Any]] = []
+        self._patches: list[Callable[[], None]] = []  # undo the display rebinding
 
     def __getattr__(self, name: str) -> Any:
         # Only called for attributes the wrapper lacks: forward them (a robot's extra methods, ``cameras``).
@@ -185,17 +186,13 @@ class BlindfoldedRobot(Robot):
     def install_display_mask(self) -> None:
         """Rebind ``log_visualization_data`` in LeRobot's loaded control scripts (see the module docstring)."""
         for module_name in DISPLAY_MODULES:
-            module = sys.modules.get(module_name)
-            original = getattr(module, DISPLAY_FUNCTION, None) if module is not None else None
-            if original is None:
-                continue
-            module.__dict__[DISPLAY_FUNCTION] = self._masked(original)
-            self._patches.append((module, original))
+            undo = rebind(module_name, DISPLAY_FUNCTION, self._masked)
+            if undo is not None:
+                self._patches.append(undo)
 
     def remove_display_mask(self) -> None:
         while self._patches:
-            module, original = self._patches.pop()
-            module.__dict__[DISPLAY_FUNCTION] = original
+            self._patches.pop()()
 
     def _masked(self, original: Any) -> Any:
         try:

@@ -16,10 +16,12 @@ end the episode, Backspace = re-record, Esc or closing the window = stop. ``disc
 from __future__ import annotations
 
 import logging
-import sys
+from collections.abc import Callable
 from typing import Any
 
 from lerobot.teleoperators.teleoperator import Teleoperator
+
+from lerobot_blindfold.lerobot_patches import rebind
 
 from .config_keyboard import BlindfoldKeyboardTeleopConfig
 from .game_input import NOOP, Command, GameInput, check_game
@@ -53,7 +55,7 @@ class BlindfoldKeyboardTeleop(Teleoperator):
         self.window: GameWindow | None = None
         self.input: GameInput | None = None
         self.events: dict[str, bool] | None = None  # LeRobot's recording events, when we own them
-        self._patched: tuple[Any, Any] | None = None
+        self._patched: Callable[[], None] | None = None  # undoes the rebinding
         self.stopped = False
 
     @property
@@ -90,28 +92,24 @@ class BlindfoldKeyboardTeleop(Teleoperator):
 
     # -- LeRobot's recording controls -------------------------------------------------------------------
     def _take_recording_keys(self) -> None:
-        module = sys.modules.get(RECORD_MODULE)
-        if module is None or not hasattr(module, "init_keyboard_listener"):
-            return  # not inside lerobot-record
-        original = module.init_keyboard_listener
+        def make(original: Any) -> Any:
+            def init_keyboard_listener() -> tuple[Any, dict[str, bool]]:
+                listener, events = original()
+                if listener is not None and type(listener).__name__ != "TerminalKeyListener":
+                    listener.stop()  # a global listener: it would see the arrow keys
+                    logging.warning("LeRobot's global key listener is off while the game window has the keyboard: "
+                                    "Enter = next episode, Backspace = re-record, Esc = stop")
+                    listener = None
+                self.events = events
+                return _Listener(listener, self._restore_recording_keys), events
 
-        def init_keyboard_listener() -> tuple[Any, dict[str, bool]]:
-            listener, events = original()
-            if listener is not None and type(listener).__name__ != "TerminalKeyListener":
-                listener.stop()  # a global listener: it would see the arrow keys
-                logging.warning("LeRobot's global key listener is off while the game window has the keyboard: "
-                                "Enter = next episode, Backspace = re-record, Esc = stop")
-                listener = None
-            self.events = events
-            return _Listener(listener, self._restore_recording_keys), events
+            return init_keyboard_listener
 
-        module.init_keyboard_listener = init_keyboard_listener
-        self._patched = (module, original)
+        self._patched = rebind(RECORD_MODULE, "init_keyboard_listener", make)  # None: not inside lerobot-record
 
     def _restore_recording_keys(self) -> None:
         if self._patched is not None:
-            module, original = self._patched
-            module.init_keyboard_listener = original
+            self._patched()
             self._patched = None
 
     def _command(self, command: Command) -> None:
