@@ -61,3 +61,20 @@ def one_torch_thread() -> Iterator[None]:
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+# The tiny experiment both the end-to-end test and the Ray-vs-local test need: run once per session.
+TINY_EXPERIMENT = [
+    "--preset=maze-tiny", "--train_levels=0:6", "--episodes_per_level=1", "--seeds=[0,1]", "--steps=8",
+    "--eval_points=2", "--eval_episodes=3", "--eval_batch_size=3",
+]
+
+
+@pytest.fixture(scope="session")
+def tiny_experiment(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """(output folder, results) of `TINY_EXPERIMENT` on the local launcher. The results are those of this first
+    run; a test that reruns into the folder (resume, more steps) must not need them to match the folder later."""
+    from lerobot_blindfold.experiments.run import run_experiment
+
+    out = tmp_path_factory.mktemp("tiny") / "exp"
+    return out, run_experiment([*TINY_EXPERIMENT, f"--output_dir={out}"])

@@ -12,16 +12,12 @@ from lerobot_blindfold.experiments.config import Arm, ExperimentConfig
 from lerobot_blindfold.experiments.report import compare
 from lerobot_blindfold.experiments.run import parse_args, run_experiment
 
-TINY = [
-    "--preset=maze-tiny", "--train_levels=0:6", "--episodes_per_level=1", "--seeds=[0,1]", "--steps=8",
-    "--eval_points=2", "--eval_episodes=3", "--eval_batch_size=3",
-]
+from conftest import TINY_EXPERIMENT as TINY
 
 
 @pytest.mark.slow
-def test_tiny_experiment_end_to_end_and_resume(tmp_path) -> None:
-    out = tmp_path / "exp"
-    results = run_experiment([*TINY, f"--output_dir={out}"])
+def test_tiny_experiment_end_to_end_and_resume(tiny_experiment) -> None:
+    out, results = tiny_experiment
     saved = json.loads((out / "results.json").read_text())
     assert saved["arms"].keys() == {"informed", "blindfolded"}
     informed, blind = saved["arms"]["informed"], saved["arms"]["blindfolded"]

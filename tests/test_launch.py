@@ -18,10 +18,7 @@ from lerobot_blindfold.experiments.run import run_experiment
 
 pytest.importorskip("ray")
 
-TINY = [
-    "--preset=maze-tiny", "--train_levels=0:6", "--episodes_per_level=1", "--seeds=[0,1]", "--steps=8",
-    "--eval_points=2", "--eval_episodes=3", "--eval_batch_size=3",
-]
+from conftest import TINY_EXPERIMENT as TINY
 # One long-ish training (a few seconds of steps after lerobot-train's start-up) to kill things in.
 KILLABLE = [*TINY, "--arms=[informed]", "--seeds=[0]", "--baselines=[]", "--steps=600"]
 
@@ -59,8 +56,8 @@ def _scores(results: dict) -> dict:
 
 
 @pytest.mark.slow
-def test_ray_launcher_gives_the_local_launchers_scores(tmp_path) -> None:
-    local = run_experiment([*TINY, f"--output_dir={tmp_path / 'local'}"])
+def test_ray_launcher_gives_the_local_launchers_scores(tmp_path, tiny_experiment) -> None:
+    _, local = tiny_experiment
     on_ray = run_experiment([*TINY, "--launcher=ray", f"--output_dir={tmp_path / 'ray'}"])
     assert json.loads(json.dumps(_scores(on_ray))) == json.loads(json.dumps(_scores(local)))
     assert json.loads((tmp_path / "ray" / "results.json").read_text())["config"]["launcher"] == "ray"
