@@ -211,14 +211,10 @@ class Experiment:
         return jobs
 
     def run(self) -> dict[str, Any]:
-        from tqdm import tqdm
-
-        from lerobot_blindfold.experiments.report import write_report
-
         with DatasetLock(self.out):  # one driver per output folder; its stages would race otherwise
             self.check_resume()
             (self.out / "config.json").write_text(json.dumps(draccus.encode(self.cfg), indent=1))
-            return self._run(tqdm, write_report)
+            return self._run()
 
     def check_resume(self) -> None:
         """Everything cached in the output folder was made with its config.json: refuse a rerun whose settings
@@ -243,7 +239,11 @@ class Experiment:
             raise ValueError(f"cannot resume {self.out}: it was trained by "
                              f"{'--steps' if old.get('epochs') is None else '--epochs'}; keep that")
 
-    def _run(self, tqdm: Any, write_report: Any) -> dict[str, Any]:
+    def _run(self) -> dict[str, Any]:
+        from tqdm import tqdm
+
+        from lerobot_blindfold.experiments.report import write_report
+
         cfg = replace(self.cfg, output_dir=str(self.out.resolve()))  # what every job (maybe on another host) reads
         jobs = self.jobs()
         t0 = time.perf_counter()

@@ -21,7 +21,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import draccus
 import numpy as np
 from lerobot.configs import parser
 from lerobot.envs.configs import EnvConfig
@@ -312,11 +311,7 @@ def main() -> None:
     try:
         record()
     except (DatasetBusyError, FileExistsError, FileNotFoundError, ValueError) as err:
-        raise SystemExit(f"error: {err}") from None
-    except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
-        if isinstance(err.__cause__, ValueError):
-            raise SystemExit(f"error: {err.__cause__}") from None
-        raise
+        raise SystemExit(f"error: {err}") from None  # config errors: lerobot_patches.plugin_errors prints them
 
 
 if __name__ == "__main__":
