@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -81,6 +82,39 @@ def test_disc_mask_covers_the_slot_and_hides_its_outline() -> None:
         rows = np.nonzero(disc[cam].any(axis=1) | disc2[cam].any(axis=1))[0]
         lower = slice(rows.max() - 3, rows.max() + 1)  # the near rim, where no peg is in front
         np.testing.assert_array_equal(disc[cam][lower], disc2[cam][lower])
+
+
+def _masked_at_board_yaw(env: PegInsertionEnv, deg: float) -> dict[str, np.ndarray]:
+    """The operator's masked wrist images with the board (and its hole) turned to ``deg``, the peg unmoved."""
+    half = np.deg2rad(deg) / 2
+    env.data.mocap_quat[env.scene.board_mocap] = [np.cos(half), 0.0, 0.0, np.sin(half)]
+    mujoco.mj_forward(env.model, env.data)
+    return masked_images(env, {"pixels": {cam: env.render_wrist(cam) for cam in WRIST_CAMERAS}})[0]
+
+
+@pytest.mark.parametrize("shape", ["square", "rectangle", "plus"])
+def test_round_board_leaves_no_yaw_in_the_masked_view(shape: str) -> None:
+    """Two hole yaws 30 deg apart, the peg right above the hole: the masked views are identical on the round
+    (default) board; on the square board its edges show the turn, i.e. the yaw error the operator must find."""
+    differing = {}
+    for board in ("round", "square"):
+        env = PegInsertionEnv(shape=shape, reset_xy_box_mm=0.0, board=board)
+        env.reset(seed=3)
+        a, b = _masked_at_board_yaw(env, 0.0), _masked_at_board_yaw(env, 30.0)
+        differing[board] = max(float((np.abs(a[c].astype(int) - b[c].astype(int)).max(-1) > 8).mean())
+                               for c in WRIST_CAMERAS)
+        env.close()
+    assert differing["round"] == 0.0
+    assert differing["square"] > 0.02
+
+
+def test_wrist_frames_do_not_saturate() -> None:
+    """No large area is clipped at 255 (the noise blindfold's noise would be clipped away there)."""
+    env = PegInsertionEnv(shape="square", board="square")
+    obs, _ = env.reset(seed=0)
+    for cam in WRIST_CAMERAS:
+        assert (obs["pixels"][cam].max(-1) == 255).mean() < 0.01
+    env.close()
 
 
 def test_operator_view_layout_and_hole_mask_blindfold() -> None:

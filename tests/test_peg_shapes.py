@@ -8,10 +8,11 @@ import pytest
 from lerobot_blindfold.peg.meshes import SLOT_DISC_RADIUS, board_visual_meshes
 from lerobot_blindfold.peg.shapes import (
     BOARD_HEIGHT,
-    BOARD_SIZE,
+    BOARD_OUTLINES,
     SHAPES,
     TRAIN_SHAPES,
     UNSEEN_SHAPES,
+    board_outline,
     board_pieces,
     check_star_shaped,
     fold_yaw,
@@ -81,23 +82,36 @@ def test_hole_is_the_outline_offset_by_the_clearance(name: str) -> None:
     assert polygon_area(hole) > polygon_area(shape.outline)
 
 
+@pytest.mark.parametrize("board", BOARD_OUTLINES)
 @pytest.mark.parametrize("name", SHAPES)
-def test_board_pieces_tile_the_board_minus_the_hole(name: str) -> None:
+def test_board_pieces_tile_the_board_minus_the_hole(name: str, board: str) -> None:
     hole = hole_outline(get_shape(name), CLEARANCE)
-    pieces = board_pieces(hole)
+    outline = board_outline(board)
+    pieces = board_pieces(hole, outline)
     assert len(pieces) == len(hole) and all(is_convex(p) for p in pieces)
-    np.testing.assert_allclose(sum(polygon_area(p) for p in pieces), BOARD_SIZE**2 - polygon_area(hole), atol=1e-12)
-    pts = np.random.default_rng(1).uniform(-BOARD_SIZE / 2, BOARD_SIZE / 2, size=(20000, 2))
+    np.testing.assert_allclose(sum(polygon_area(p) for p in pieces), polygon_area(outline) - polygon_area(hole),
+                               atol=1e-12)
+    h = np.abs(outline).max()
+    pts = np.random.default_rng(1).uniform(-h, h, size=(20000, 2))
     count = np.sum([in_convex(p, pts) for p in pieces], axis=0)
-    in_hole = inside(hole, pts)
-    assert np.all(count[in_hole] == 0), "a board piece reaches into the hole"
-    assert np.all(count[~in_hole] == 1), "the pieces leave a gap or overlap"
+    in_hole, on_board = inside(hole, pts), in_convex(outline, pts)
+    assert np.all(count[in_hole | ~on_board] == 0), "a board piece reaches into the hole or past the board"
+    assert np.all(count[~in_hole & on_board] == 1), "the pieces leave a gap or overlap"
 
 
+def test_board_outlines() -> None:
+    assert polygon_area(board_outline("round")) == pytest.approx(np.pi * 0.06**2, rel=1e-3)
+    assert polygon_area(board_outline("square")) == pytest.approx(0.12**2)
+    with pytest.raises(ValueError, match=r"board='hex' is not valid; choose one of \['round', 'square'\]"):
+        board_outline("hex")
+
+
+@pytest.mark.parametrize("board", BOARD_OUTLINES)
 @pytest.mark.parametrize("name", ["star", "plus", "cutout_rectangle"])
-def test_visual_slot_parts_have_the_right_areas(name: str) -> None:
+def test_visual_slot_parts_have_the_right_areas(name: str, board: str) -> None:
     hole = hole_outline(get_shape(name), CLEARANCE)
-    parts = board_visual_meshes(hole, BOARD_HEIGHT)
+    outline = board_outline(board)
+    parts = board_visual_meshes(hole, BOARD_HEIGHT, outline=outline)
 
     def top_area(verts: np.ndarray, faces: np.ndarray) -> float:
         tri = verts[faces]
@@ -110,7 +124,7 @@ def test_visual_slot_parts_have_the_right_areas(name: str) -> None:
     floor = polygon_area(offset_outline(hole, 3e-4))  # the floor reaches under the walls
     np.testing.assert_allclose(top_area(*parts["slot_floor"]), floor, rtol=1e-9)
     np.testing.assert_allclose(top_area(*parts["slot_rim"]), disc - polygon_area(hole), rtol=5e-3)
-    np.testing.assert_allclose(top_area(*parts["board_outer"]), BOARD_SIZE**2 - disc, rtol=5e-3)
+    np.testing.assert_allclose(top_area(*parts["board_outer"]), polygon_area(outline) - disc, rtol=5e-3)
 
 
 def test_fold_yaw_uses_the_symmetry_period() -> None:

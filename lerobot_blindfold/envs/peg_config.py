@@ -16,7 +16,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 from lerobot.envs.utils import FreezeAfterEpisodeEnd
 
-from lerobot_blindfold.peg.shapes import SHAPES, TRAIN_SHAPES
+from lerobot_blindfold.peg.shapes import BOARD_OUTLINES, SHAPES, TRAIN_SHAPES
 
 CAMERAS = ("wrist_1", "wrist_2")
 STATE_DIM = 19  # lerobot_blindfold.peg.env.STATE_DIM (not imported: that module pulls in MuJoCo)
@@ -91,6 +91,10 @@ class BlindfoldPegEnv(EnvConfig):
     """If > 0, the board's yaw is uniform in +- this (deg); the paper's board is fixed (0)."""
     success_depth_mm: float = 15.0
     """Insertion depth of the peg tip below the board top that counts as success (mm)."""
+    board: str = "round"
+    """"round": a disc 120 mm across, so nothing the hole mask leaves visible tells the hole's yaw (the default:
+    a true blindfold); "square": a 120 mm square turned with the hole, whose edges give the yaw away, as the
+    paper's square 3D-printed board in its bin would to its operator."""
     features: dict[str, PolicyFeature] = field(default_factory=_features)
     features_map: dict[str, str] = field(default_factory=_features_map)
 
@@ -105,6 +109,8 @@ class BlindfoldPegEnv(EnvConfig):
                     f"train_shapes and unseen_shapes overlap in {overlap}; an unseen suite must hold only "
                     f"shapes never trained on (e.g. unseen_shapes=rest)"
                 )
+        if self.board not in BOARD_OUTLINES:
+            raise ValueError(f"board={self.board!r} is not valid; choose one of {list(BOARD_OUTLINES)}")
         if self.obs_type not in ("pixels_agent_pos", "agent_pos"):
             raise ValueError(f"obs_type={self.obs_type!r} is not valid; choose 'pixels_agent_pos' or 'agent_pos'")
         self.features = _features(self.image_size, self.obs_type == "pixels_agent_pos")
@@ -136,6 +142,7 @@ class BlindfoldPegEnv(EnvConfig):
             "reset_yaw_deg": self.reset_yaw_deg,
             "hole_yaw_deg": self.hole_yaw_deg,
             "success_depth_mm": self.success_depth_mm,
+            "board": self.board,
         }
 
     def make_suite(self, shapes: tuple[str, ...], n_envs: int, use_async_envs: bool = False) -> gym.vector.VectorEnv:

@@ -20,6 +20,8 @@ len(shapes)]`` (so consecutive seeds visit every shape equally often), else a ra
 xy uniform in a ``reset_xy_box_mm`` (5 mm) square box over the hole, its yaw uniform in +-``reset_yaw_deg``
 (60) of the hole's (the paper's reset). ``hole_yaw_deg`` > 0 also turns the board by a uniform yaw in
 +-hole_yaw_deg. A model holding several shapes behaves exactly as a single-shape one for the active shape.
+``board="round"`` (default) is a disc 120 mm across, so nothing around the hole mask tells the hole's yaw;
+``"square"`` is a 120 mm square turned with the hole, whose edges give the yaw away to a masked operator.
 
 Reward 1.0 on the step the tip is ``success_depth_mm`` (15 mm, half the hole depth) below the board top, which
 only an aligned peg reaches; that step terminates with ``info["is_success"] = True``. Episodes are truncated
@@ -102,6 +104,7 @@ class PegInsertionEnv(gym.Env):
         reset_yaw_deg: float = 60.0,
         hole_yaw_deg: float = 0.0,
         success_depth_mm: float = 15.0,
+        board: str = "round",
     ) -> None:
         self.shapes = _parse_shapes(shape, shapes)
         if not 0.05 <= clearance_mm <= 3.0:
@@ -135,7 +138,9 @@ class PegInsertionEnv(gym.Env):
         self.success_depth = success_depth_mm / 1000.0
         self.metadata = {**self.metadata, "render_fps": self.control_hz}
 
-        self.scene: SceneModel = build_scene(self.shapes, self.clearance, max(self.image_size, self.render_size))
+        self.board = board
+        self.scene: SceneModel = build_scene(self.shapes, self.clearance, max(self.image_size, self.render_size),
+                                             board)
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         self._activate(self.shapes[0])

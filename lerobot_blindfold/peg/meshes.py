@@ -2,14 +2,15 @@
 
 The visual board is split so that MuJoCo's segmentation render can tell the slot from the rest of the board:
 
-* ``board_outer``: the board square minus a disc of radius ``SLOT_DISC_RADIUS`` around the hole;
+* ``board_outer``: the board (``shapes.board_outline``: a disc by default) minus a disc of radius
+  ``SLOT_DISC_RADIUS`` around the hole;
 * ``slot_rim``: the top of that disc minus the hole (a thin layer);
 * ``slot_wall``: the hole's walls, from the table to the board top;
 * ``slot_floor``: a thin plate of the hole's outline on the table (the bottom of the hole).
 
 Each region lies between two boundaries that are star-shaped about the hole origin (the floor's inner one
-is the origin itself), so it is meshed as a "radial band": rays at sorted angles (every hole vertex and board
-corner among them) cut it into convex quads. The meshes need not be convex or closed: they are drawn, never
+is the origin itself), so it is meshed as a "radial band": rays at sorted angles (every hole and board
+vertex among them) cut it into convex quads. The meshes need not be convex or closed: they are drawn, never
 collided (the board's collision geoms are the convex pieces of ``shapes.board_pieces``), so they keep only the
 faces a camera above the table can see.
 """
@@ -18,24 +19,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from .shapes import BOARD_SIZE, offset_outline, ray_radius
+from .shapes import board_outline, offset_outline, ray_radius
 
 SLOT_DISC_RADIUS = 0.034  # radius of the disc the hole mask hides (same for every shape, so it leaks nothing)
 _DISC_SEGMENTS = 48  # chords 0.07 mm inside the true circle
 
 
 def band_angles(*outlines: np.ndarray, extra: int = _DISC_SEGMENTS) -> np.ndarray:
-    """Sorted ray angles in [0, 2pi): a uniform set, each outline's vertex angles and the board corners."""
-    parts = [2 * np.pi * np.arange(extra) / extra, np.pi / 4 + np.pi / 2 * np.arange(4)]
+    """Sorted ray angles in [0, 2pi): a uniform set and each outline's vertex angles."""
+    parts = [2 * np.pi * np.arange(extra) / extra]
     parts += [np.arctan2(o[:, 1], o[:, 0]) for o in outlines]
     a = np.sort(np.mod(np.concatenate(parts), 2 * np.pi))
     keep = np.diff(np.concatenate([a, [a[0] + 2 * np.pi]])) > 1e-9
     return a[keep]
-
-
-def square_radius(angles: np.ndarray, size: float = BOARD_SIZE) -> np.ndarray:
-    """Distance from the centre to the border of the size x size square along each angle."""
-    return (size / 2) / np.maximum(np.abs(np.cos(angles)), np.abs(np.sin(angles)))
 
 
 def radial_band(angles: np.ndarray, r_in: np.ndarray, r_out: np.ndarray, z0: float, z1: float,
@@ -74,21 +70,24 @@ def prism_vertices(poly: np.ndarray, z0: float, z1: float) -> np.ndarray:
 
 
 def board_visual_meshes(hole: np.ndarray, top: float, rim: float = 2e-4, floor: float = 2e-4,
-                        disc_radius: float = SLOT_DISC_RADIUS) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """The four visual parts of a board whose top is at height ``top`` (hole frame, table at z = 0)."""
+                        disc_radius: float = SLOT_DISC_RADIUS, outline: np.ndarray | None = None
+                        ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The four visual parts of a board whose top is at height ``top`` (hole frame, table at z = 0) and whose
+    outer ``outline`` is ``shapes.board_outline`` (default: the round board)."""
+    board = board_outline() if outline is None else np.asarray(outline, dtype=np.float64)
     hole_r_max = float(np.linalg.norm(hole, axis=1).max())
     if hole_r_max > disc_radius - 1e-3:
         raise ValueError(f"hole reaches {hole_r_max * 1e3:.1f} mm from its centre; the masked disc is only "
                          f"{disc_radius * 1e3:.0f} mm: reduce the clearance")
     floor_outline = offset_outline(hole, 3e-4)  # the floor reaches under the walls: no seam shows the table
-    ang = band_angles(hole, floor_outline)
+    ang = band_angles(hole, floor_outline, board)
     r_hole = ray_radius(hole, ang)
     r_disc = np.full_like(ang, disc_radius)
     r_floor = ray_radius(floor_outline, ang)
     # Only the faces a camera above the table can see (the meshes are drawn, never weighed or collided);
     # neighbouring parts share their edge vertices, so they meet without cracks.
     return {
-        "board_outer": radial_band(ang, r_disc, square_radius(ang), 0.0, top, faces=("top", "outer")),
+        "board_outer": radial_band(ang, r_disc, ray_radius(board, ang), 0.0, top, faces=("top", "outer")),
         "slot_rim": radial_band(ang, r_hole, r_disc, top - rim, top, faces=("top",)),
         "slot_wall": radial_band(ang, r_hole, r_disc, 0.0, top, faces=("inner",)),
         "slot_floor": radial_band(ang, np.zeros_like(ang), r_floor, 0.0, floor, faces=("top",)),

@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 
 from .controller import GAINS, add_impedance_actuators  # noqa: E402
 from .meshes import board_visual_meshes, prism_vertices  # noqa: E402
-from .shapes import BOARD_HEIGHT, SHAPES, board_pieces, get_shape, hole_outline  # noqa: E402
+from .shapes import BOARD_HEIGHT, BOARD_OUTLINES, SHAPES, board_outline, board_pieces, get_shape, hole_outline  # noqa: E402
 
 # -- layout (world frame: robot base at the origin, table top at z = 0) ------------------------------------
 HOLE_XY = (0.5, 0.0)  # board centre on the table (m)
@@ -254,7 +254,8 @@ def _freeze_gripper(spec: mujoco.MjSpec) -> None:
 
 
 @functools.lru_cache(maxsize=8)
-def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int) -> SceneModel:
+def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int, board_kind: str) -> SceneModel:
+    outline = board_outline(board_kind)
     spec = mujoco.MjSpec.from_file(str(gym_hil_assets() / "panda.xml"))
     spec.modelname = "lerobot_blindfold_peg"
     finger_bodies = [spec.joint(n).parent.name for n in _FINGER_JOINTS]
@@ -265,8 +266,10 @@ def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int) -> Scen
     spec.visual.quality.shadowsize = 0  # shadows cost 20x on llvmpipe
     spec.visual.quality.offsamples = 0
     spec.visual.global_.offwidth = spec.visual.global_.offheight = max(max_image, 256)
-    spec.visual.headlight.ambient = [0.5, 0.5, 0.5]  # keeps every lit surface well above the mask's black
-    spec.visual.headlight.diffuse = [0.4, 0.4, 0.4]
+    # Ambient keeps every lit surface well above the mask's black; ambient + both diffuse terms stay under 1,
+    # so the light board top never saturates to 255 (where the noise blindfold's noise would be clipped away).
+    spec.visual.headlight.ambient = [0.4, 0.4, 0.4]
+    spec.visual.headlight.diffuse = [0.25, 0.25, 0.25]
     spec.visual.headlight.specular = [0.05, 0.05, 0.05]
     spec.stat.center = [0.45, 0.0, 0.2]
     spec.stat.extent = 0.8
@@ -279,7 +282,7 @@ def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int) -> Scen
 
     world = spec.worldbody
     world.add_light(name="top", pos=[0.5, 0, 1.5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                    castshadow=False, diffuse=[0.5, 0.5, 0.5], specular=[0.1, 0.1, 0.1])
+                    castshadow=False, diffuse=[0.3, 0.3, 0.3], specular=[0.1, 0.1, 0.1])
     # A box, not a plane: MuJoCo draws planes as a grid of quads, which costs llvmpipe 3x a whole wrist frame.
     world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[1.0, 1.0, 0.02], pos=[0.3, 0.0, -0.02],
                    rgba=COLORS["table"], group=0, **CONTACT)
@@ -319,12 +322,12 @@ def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int) -> Scen
         spec.add_sensor(name=f"torque_{name}", type=mujoco.mjtSensor.mjSENS_TORQUE,
                         objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"ft_{name}")
         pieces = []
-        for i, piece in enumerate(board_pieces(hole)):
+        for i, piece in enumerate(board_pieces(hole, outline)):
             g = _add_mesh_geom(spec, board, f"board_{name}_{i}", prism_vertices(piece, 0.0, BOARD_HEIGHT), None,
                                rgba=(0.3, 0.6, 0.9, 0.5), group=COLLISION_GROUP, **CONTACT)
             pieces.append(g.name)
         visuals = {}
-        for part, (verts, faces) in board_visual_meshes(hole, BOARD_HEIGHT).items():
+        for part, (verts, faces) in board_visual_meshes(hole, BOARD_HEIGHT, outline=outline).items():
             rgba = COLORS["floor"] if part == "slot_floor" else COLORS["board"]
             g = _add_mesh_geom(spec, board, f"{part}_{name}", verts, faces, rgba=rgba, group=VISIBLE_GROUP,
                                contype=0, conaffinity=0)
@@ -368,14 +371,17 @@ def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int) -> Scen
     )
 
 
-def build_scene(shapes: tuple[str, ...] | list[str], clearance: float, max_image: int = 128) -> SceneModel:
-    """A scene holding ``shapes`` (first one active). The compiled model is cached; each call gets a copy
-    (activation writes into the model, so two envs must never share one)."""
+def build_scene(shapes: tuple[str, ...] | list[str], clearance: float, max_image: int = 128,
+                board: str = "round") -> SceneModel:
+    """A scene holding ``shapes`` (first one active) on a ``board`` ("round" or "square") board. The compiled
+    model is cached; each call gets a copy (activation writes into the model, so two envs must never share one)."""
     shapes = tuple(shapes)
     bad = [s for s in shapes if s not in SHAPES]
     if bad or not shapes:
         raise ValueError(f"shapes={list(shapes)!r} is not valid; choose one or more of {list(SHAPES)}")
-    base = _compiled(shapes, float(clearance), int(max_image))
+    if board not in BOARD_OUTLINES:
+        raise ValueError(f"board={board!r} is not valid; choose one of {list(BOARD_OUTLINES)}")
+    base = _compiled(shapes, float(clearance), int(max_image), board)
     scene = copy.copy(base)
     scene.model = copy.deepcopy(base.model)
     scene.activate(shapes[0])

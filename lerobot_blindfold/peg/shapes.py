@@ -6,9 +6,9 @@ decompositions used by the scene:
 
 * the hole is the outline offset outward by the clearance (every edge moved out along its normal, corners
   mitred), so the gap between an aligned peg and a wall is exactly the clearance along every edge;
-* the board square minus the hole is tiled exactly by one convex piece per hole edge: the piece for edge
-  (v_i, v_i+1) is the board square, cut to the wedge between the rays origin->v_i and origin->v_i+1, cut to
-  the outside of the edge. MuJoCo collides every mesh as its convex hull, so convex pieces are what make a
+* the board (a disc or a square, ``BOARD_OUTLINES``) minus the hole is tiled exactly by one convex piece per
+  hole edge: the piece for edge (v_i, v_i+1) is the board outline, cut to the wedge between the rays
+  origin->v_i and origin->v_i+1, cut to the outside of the edge. MuJoCo collides every mesh as its convex hull, so convex pieces are what make a
   non-convex hole (star, plus, cut-out rectangle) exact.
 
 Sizes use ``SCALE`` s = 15 mm (a 30 mm square peg); the table in ``SHAPE_TABLE`` below states each one.
@@ -21,7 +21,11 @@ from dataclasses import dataclass
 import numpy as np
 
 SCALE = 0.015  # s: the size unit of every cross-section (m)
-BOARD_SIZE = 0.12  # the board is a BOARD_SIZE x BOARD_SIZE square around the hole (m)
+BOARD_SIZE = 0.12  # the board's diameter (round) or side (square) around the hole (m)
+# "round" (default): a disc, so nothing seen around the hole mask tells the hole's yaw; "square": a square
+# board turned with the hole, whose edges give the yaw away (as a real square board in a bin would).
+BOARD_OUTLINES = ("round", "square")
+BOARD_SIDES = 96  # the round board is a regular 96-gon: symmetric under turns of 3.75 deg
 BOARD_HEIGHT = 0.03  # board thickness = hole depth; the hole goes through to the table (m)
 DEFAULT_CLEARANCE_MM = 1.0  # per side
 CIRCLE_SIDES = 32  # the circle's hole (and the ellipse's peg and hole) are regular-ish 32-gons
@@ -124,15 +128,26 @@ def check_star_shaped(outline: np.ndarray) -> None:
         raise ValueError("outline must be counter-clockwise")
 
 
-def board_pieces(hole: np.ndarray, board_size: float = BOARD_SIZE) -> list[np.ndarray]:
-    """Convex pieces, one per hole edge, that tile the board square minus the (star-shaped) hole exactly."""
+def board_outline(kind: str = "round", size: float = BOARD_SIZE) -> np.ndarray:
+    """The board's convex outer outline, CCW, centred on the hole: a regular ``BOARD_SIDES``-gon inscribed in
+    the circle of diameter ``size``, or the ``size`` x ``size`` square."""
+    if kind not in BOARD_OUTLINES:
+        raise ValueError(f"board={kind!r} is not valid; choose one of {list(BOARD_OUTLINES)}")
+    if kind == "round":
+        return _regular(BOARD_SIDES, size / 2)
+    h = size / 2
+    return np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
+
+
+def board_pieces(hole: np.ndarray, outline: np.ndarray | None = None) -> list[np.ndarray]:
+    """Convex pieces, one per hole edge, that tile the board (convex ``outline``, default the round board)
+    minus the (star-shaped) hole exactly."""
     check_star_shaped(hole)
-    h = board_size / 2
-    square = np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
+    board = board_outline() if outline is None else np.asarray(outline, dtype=np.float64)
     pieces = []
     for i in range(len(hole)):
         a, b = hole[i], hole[(i + 1) % len(hole)]
-        poly = square
+        poly = board
         # wedge between the rays to a and b: cross(a, p) >= 0 and cross(p, b) >= 0
         poly = clip_halfplane(poly, np.array([a[1], -a[0]]), 0.0)
         poly = clip_halfplane(poly, np.array([-b[1], b[0]]), 0.0)
