@@ -205,3 +205,24 @@ def test_a_shape_behaves_the_same_alone_or_among_others() -> None:
         a, b = alone.step(act)[0], among.step(act)[0]
         np.testing.assert_array_equal(a["agent_pos"], b["agent_pos"])  # the other pegs weigh nothing, touch nothing
     assert np.abs(a["agent_pos"][13:16]).max() > 1.0  # there was contact
+
+
+def test_tracked_rates_match_the_documented_ones() -> None:
+    """The docstring's rates (the impedance bounds them below the nominal 0.1 rad / 20 mm per step)."""
+    from lerobot_blindfold.peg.shapes import quat_yaw
+
+    env = PegInsertionEnv(shape="square", obs_type="agent_pos", reset_xy_box_mm=0.0, reset_yaw_deg=0.0)
+    rates = {}
+    for axis, cmd in ((5, 0.25), (5, 0.5), (5, 1.0), (2, -1.0)):
+        obs, _ = env.reset(seed=0)
+        before = []
+        for _ in range(5):
+            a = np.zeros(6, np.float32)
+            a[axis] = cmd
+            before.append(obs["agent_pos"].copy())
+            obs, *_ = env.step(a)
+        s0, s1 = before[-1], obs["agent_pos"]  # the last step, past the start-up transient
+        rates[(axis, cmd)] = (np.rad2deg(quat_yaw(s1[3:7]) - quat_yaw(s0[3:7])) if axis == 5
+                              else (s1[2] - s0[2]) * 1e3)
+    assert 1.0 < rates[(5, 0.25)] < 1.5 and 1.7 < rates[(5, 0.5)] < 2.2 and 1.7 < rates[(5, 1.0)] < 2.2, rates
+    assert -18.0 < rates[(2, -1.0)] < -14.0, rates

@@ -216,3 +216,54 @@ def test_lerobot_dataset_viz_opens_the_dataset(tmp_path) -> None:
     assert out.returncode == 0, out.stderr[-2000:]
     rrd = list((tmp_path / "viz").glob("*.rrd"))
     assert rrd and rrd[0].stat().st_size > 1000
+
+
+class Operator(Spy):
+    """A person who re-records level 1 after 3 steps (once) and skips level 2 after 2 steps."""
+
+    def __init__(self, inner) -> None:
+        super().__init__(inner)
+        self.level, self.steps, self.redone = None, 0, False
+
+    def reset(self, seed: int) -> None:
+        super().reset(seed)
+        self.steps = 0
+
+    def act(self, view, env=None):
+        from lerobot_blindfold.experts.base import EpisodeControl
+
+        self.steps += 1
+        if self.level == 1 and self.steps == 4 and not self.redone:
+            self.redone = True
+            return EpisodeControl.RERECORD
+        if self.level == 2 and self.steps == 3:
+            return EpisodeControl.SKIP
+        return super().act(view, env)
+
+
+def test_operator_rerecords_and_skips_episodes(tmp_path, monkeypatch) -> None:
+    ref_cfg = make_cfg(tmp_path / "ref", InformedExpertConfig(), NoBlindfoldConfig(), levels="0:4")
+    Recorder(ref_cfg).run()
+    ref = episodes_of(load(tmp_path / "ref"))
+
+    cfg = make_cfg(tmp_path / "ds", InformedExpertConfig(), NoBlindfoldConfig(), levels="0:4")
+    op = Operator(cfg.expert.build("maze", cfg.env.gym_kwargs))
+    monkeypatch.setattr(type(cfg.expert), "build", lambda self, game, opts=None: op)
+    import lerobot_blindfold.record.recorder as recorder
+
+    original = recorder.Recorder._episode
+
+    def episode(self, env, expert, blindfold, spec):
+        op.level = int(spec.task)
+        return original(self, env, expert, blindfold, spec)
+
+    monkeypatch.setattr(recorder.Recorder, "_episode", episode)
+    Recorder(cfg).run()
+    meta = json.loads((tmp_path / "ds" / "meta" / "blindfold.json").read_text())
+    assert [int(ep["task"]) for ep in meta["episodes"]] == [0, 1, 3]  # level 2 skipped
+    eps = episodes_of(load(tmp_path / "ds"))
+    for ours, theirs in zip(eps.values(), [ref[0], ref[1], ref[3]]):  # the re-recorded level 1 starts afresh
+        np.testing.assert_array_equal(ours["action"], theirs["action"])
+        np.testing.assert_array_equal(ours["frames"], theirs["frames"])
+    skipped = [json.loads(line) for line in (tmp_path / "ds" / ".journal" / "discarded.jsonl").read_text().splitlines()]
+    assert [(int(d["task"]), d["skipped"], d["length"]) for d in skipped] == [(2, True, 2)]

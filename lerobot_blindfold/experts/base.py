@@ -3,9 +3,17 @@
 from __future__ import annotations
 
 import abc
+import enum
 from typing import Any, ClassVar
 
 import numpy as np
+
+
+class EpisodeControl(enum.Enum):
+    """What a human operator may answer instead of an action (``None`` stops the recording)."""
+
+    RERECORD = "rerecord"  # start this episode again from its first frame (same level, same seed)
+    SKIP = "skip"  # end this episode now and keep nothing of it (logged as not kept, like a failure)
 
 
 class Expert(abc.ABC):
@@ -23,7 +31,8 @@ class Expert(abc.ABC):
 
     @abc.abstractmethod
     def act(self, view: dict[str, np.ndarray], env: Any | None = None) -> Any:
-        """The next action (the env's native action: a Procgen index, a 6-D array), or None to stop recording."""
+        """The next action (the env's native action: a Procgen index, a 6-D array), an ``EpisodeControl`` (a
+        person re-recording or skipping the episode), or None to stop recording."""
 
     def close(self) -> None:
         """Release windows or devices."""

@@ -77,11 +77,11 @@ class HumanExpertConfig(ExpertConfig):
     """A person at the keyboard (or gamepad), shown the blindfolded view in a pygame window."""
 
     window_size: int = 512
-    """Side of the window in pixels."""
+    """Side of the window in pixels (peg: its height; the two wrist views side by side make it twice as wide)."""
 
     def build(self, game: str, env_options: dict[str, Any] | None = None) -> Expert:
         if game == "peg":
-            return _load("lerobot_blindfold.peg.teleop:PegKeyboardExpert")()
+            return _load("lerobot_blindfold.peg.teleop:PegKeyboardExpert")(window_size=self.window_size)
         from .human import HumanGameExpert
 
         return HumanGameExpert(game=game, window_size=self.window_size)

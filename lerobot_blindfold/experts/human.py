@@ -2,9 +2,10 @@
 
 As in the authors' GUI, the window shows the 512 px render *after* the blindfold (``view["render"]``,
 which the recorder adds because ``needs_render`` is True) and ``act`` waits for a key: arrows for maze; heist
-also takes diagonals (two arrows together, or Q/E/Z/C); a gamepad's hat or stick works too. Esc or closing
-the window returns None, which stops the recording. A status bar under the view shows the episode, the
-level (from ``set_status``) and the step.
+also takes diagonals (two arrows together, or Q/E/Z/C); a gamepad's hat or stick works too. Backspace starts
+the episode again (``EpisodeControl.RERECORD``), Enter skips it (``SKIP``: nothing of it is kept), Esc or
+closing the window returns None, which stops the recording. A status bar under the view shows the episode,
+the level (from ``set_status``), the step and the keys.
 """
 
 from __future__ import annotations
@@ -17,7 +18,10 @@ import numpy as np
 from lerobot_blindfold.teleop.game_input import Command, GameInput, check_game
 from lerobot_blindfold.teleop.window import GameWindow, acquire_window, import_pygame, release_window
 
-from .base import Expert
+from .base import EpisodeControl, Expert
+
+KEY_HELP = {"maze": "arrows: move", "heist": "arrows/QEZC: move"}
+CONTROL_HELP = "Bksp: redo  Enter: skip  Esc: stop"
 
 
 class HumanGameExpert(Expert):
@@ -71,7 +75,7 @@ class HumanGameExpert(Expert):
         frame = view.get("render", view.get("pixels"))
         if frame is None:
             raise KeyError(f"the human expert needs view['render'] or view['pixels']; present: {sorted(view)}")
-        window.show(frame, self.status_line())
+        window.show(frame, f"{self.status_line()}\n{KEY_HELP[self.game]}  {CONTROL_HELP}")
         deadline = None if self.max_wait_s is None else time.monotonic() + self.max_wait_s
         wait_s = 0.0
         while True:
@@ -84,7 +88,10 @@ class HumanGameExpert(Expert):
                 if isinstance(out, int):
                     self.steps += 1
                     return out
-                # NEXT / RERECORD are LeRobot's recording controls; here an episode ends with the env
+                if out is Command.RERECORD:
+                    return EpisodeControl.RERECORD
+                if out is Command.NEXT:
+                    return EpisodeControl.SKIP
             if deadline is not None and time.monotonic() >= deadline:
                 raise TimeoutError(f"no key press within max_wait_s={self.max_wait_s} s")
             pending = self.input.pending_s()

@@ -6,7 +6,10 @@ Action: ``Box(-1, 1, (6,), float32)``, clipped; SERL's semantics at ``control_hz
 the measured TCP pose, p* = p + 0.02 m * a[0:3] and R* = Rz(0.1 a5) Ry(0.1 a4) Rx(0.1 a3) R (a twist about the
 world axes), kept in a safety box (x, y within 15 mm of the board centre, z between the table and 20 mm over
 the start height, roll/pitch within 0.05 rad, yaw within +-110 deg), then tracked for 1/control_hz s by the
-force-bounded impedance of ``controller.py`` (2 ms physics steps).
+force-bounded impedance of ``controller.py`` (2 ms physics steps). The impedance's clipped spring against its
+damping bounds the tracked rates below the nominal ones: yaw turns ~1.25 deg per step at a5 = 0.25 and
+saturates at ~1.95 deg per step for |a5| >= 0.5 (nominal 0.1 rad = 5.7 deg at 1), as SERL's gains would on the
+real arm; a free full-speed descent covers ~16 mm per step once under way (nominal 20 mm).
 
 Observation (``obs_type="pixels_agent_pos"``): ``pixels`` = {``wrist_1``, ``wrist_2``: (S, S, 3) uint8}, the two
 wrist cameras (S = ``image_size``), and ``agent_pos`` (19,) float32 in the robot base frame:

@@ -35,7 +35,7 @@ HOVER = 0.005  # tip height over the board top where the informed expert aligns 
 YAW_LIMIT = np.deg2rad(105.0)  # stay inside the env's +-110 deg safety box
 
 
-def _level(quat: np.ndarray, gain: float = 1.0) -> np.ndarray:
+def level_action(quat: np.ndarray, gain: float = 1.0) -> np.ndarray:
     """Roll/pitch action bringing the peg axis back to vertical."""
     z = quat_to_mat(quat)[:, 2]
     return np.clip(gain * np.array([z[1], -z[0]]) / ACTION_SCALE_ROT, -1, 1)  # z x e_z, about world x, y
@@ -71,7 +71,7 @@ class InformedPegExpert(Expert):
             self.inserting = False  # sitting on the rim, not in the hole: back up and align again
         a = np.zeros(6)
         a[:2] = xy_err / ACTION_SCALE_POS
-        a[3:5] = _level(quat)
+        a[3:5] = level_action(quat)
         a[5] = -yaw_err / ACTION_SCALE_ROT
         if self.inserting:
             # Gently (3 mm per step) until the tip is in: a hard push would jerk the TCP sideways onto the rim.
@@ -133,7 +133,7 @@ class BlindfoldedPegExpert(Expert):
         est = self.locator.estimate
         target_xy = (pos[:2] if est is None else est) + self.offset
         a = np.zeros(6)
-        a[3:5] = _level(quat)
+        a[3:5] = level_action(quat)
 
         if self.phase == "approach":
             a[:2] = (target_xy - pos[:2]) / ACTION_SCALE_POS

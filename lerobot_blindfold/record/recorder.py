@@ -29,6 +29,7 @@ from tqdm import tqdm
 import lerobot_blindfold.envs.configs  # noqa: F401  (registers --env.type choices)
 from lerobot_blindfold.blindfolds.config import BlindfoldConfig, NoBlindfoldConfig
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+from lerobot_blindfold.experts.base import EpisodeControl
 from lerobot_blindfold.experts.config import ExpertConfig, InformedExpertConfig
 
 from .journal import (
@@ -234,6 +235,11 @@ class Recorder:
             action = expert.act(view, privileged)
             if action is None:
                 return None  # the operator stopped
+            if action is EpisodeControl.RERECORD:
+                return self._episode(env, expert, blindfold, spec)  # the same level from its first frame
+            if action is EpisodeControl.SKIP:
+                return {}, {"task": spec.task, "repeat": spec.repeat, "seed": spec.seed, "name": spec.name,
+                            "success": False, "length": len(frames), "return": total, "skipped": True}
             env_action = self.source.to_env_action(action)
             next_obs, reward, terminated, truncated, info = env.step(env_action)
             total += float(reward)
@@ -274,7 +280,7 @@ class Recorder:
                     break
                 arrays, info = result
                 frames += info["length"]
-                if info["success"] or self.cfg.keep_failed:
+                if (info["success"] or self.cfg.keep_failed) and not info.get("skipped"):
                     journal.add(spec.name, arrays, info)
                     kept += 1
                     since_flush += 1

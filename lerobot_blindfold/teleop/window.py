@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-STATUS_HEIGHT = 28
+STATUS_HEIGHT = 44  # two lines: the status and the keys
 _EVENT_BUFFER = 512
 
 
@@ -32,12 +32,13 @@ def import_pygame() -> Any:
 
 
 class GameWindow:
-    """A window of ``size`` x ``size`` px for the view plus a status bar."""
+    """A window of ``width`` (default ``size``) x ``size`` px for the view plus a status bar."""
 
-    def __init__(self, size: int = 512, title: str = "lerobot-blindfold") -> None:
+    def __init__(self, size: int = 512, title: str = "lerobot-blindfold", width: int | None = None) -> None:
         if not isinstance(size, int) or size < 64:
             raise ValueError(f"window size={size!r} must be an integer >= 64 (pixels)")
         self.size, self.title = size, title
+        self.width = size if width is None else int(width)
         self.pg: Any = None
         self.screen: Any = None
         self.font: Any = None
@@ -58,7 +59,7 @@ class GameWindow:
         pg = import_pygame()
         try:
             pg.display.init()
-            self.screen = pg.display.set_mode((self.size, self.size + STATUS_HEIGHT))
+            self.screen = pg.display.set_mode((self.width, self.size + STATUS_HEIGHT))
         except pg.error as e:
             raise RuntimeError(
                 f"cannot open the operator window ({e}); on a machine without a display set SDL_VIDEODRIVER=dummy"
@@ -67,7 +68,7 @@ class GameWindow:
         pg.display.set_caption(self.title)
         try:
             pg.font.init()
-            self.font = pg.font.Font(None, 22)
+            self.font = pg.font.Font(None, 20)
         except Exception as e:  # a pygame built without SDL_ttf: the caption still carries the status
             logging.info("operator window without a status font: %s", e)
             self.font = None
@@ -99,32 +100,35 @@ class GameWindow:
         pg = self.pg
         surface = pg.surfarray.make_surface(np.ascontiguousarray(frame.swapaxes(0, 1)))
         h, w = frame.shape[:2]
-        scale = self.size / max(h, w)
+        scale = min(self.size / h, self.width / w)
         out_w, out_h = max(1, round(w * scale)), max(1, round(h * scale))
         if (out_w, out_h) != (w, h):
             surface = pg.transform.scale(surface, (out_w, out_h))
         self.screen.fill((0, 0, 0))
-        self.screen.blit(surface, ((self.size - out_w) // 2, (self.size - out_h) // 2))
+        self.screen.blit(surface, ((self.width - out_w) // 2, (self.size - out_h) // 2))
         self._draw_status(status)
         pg.display.flip()
         self.last_frame, self.last_status, self.shown_id = frame, status, frame_id
         self.pump()
 
     def _draw_status(self, status: str) -> None:
+        """Up to two lines under the view: the status, then (after a newline) the keys; the caption gets line 1."""
         pg = self.pg
-        bar = pg.Rect(0, self.size, self.size, STATUS_HEIGHT)
+        bar = pg.Rect(0, self.size, self.width, STATUS_HEIGHT)
         self.screen.fill((24, 24, 24), bar)
-        if self.font is not None and status:
-            text = self.font.render(status, True, (230, 230, 230))
-            self.screen.blit(text, (8, self.size + (STATUS_HEIGHT - text.get_height()) // 2))
-        pg.display.set_caption(f"{self.title} - {status}" if status else self.title)
+        lines = status.split("\n")[:2] if status else []
+        if self.font is not None:
+            for i, line in enumerate(lines):
+                text = self.font.render(line, True, (230, 230, 230) if i == 0 else (160, 200, 255))
+                self.screen.blit(text, (8, self.size + 4 + i * (STATUS_HEIGHT // 2)))
+        pg.display.set_caption(f"{self.title} - {lines[0]}" if lines else self.title)
 
     def shown(self) -> np.ndarray:
-        """The view area as displayed (size x size x 3), read back from the window surface."""
+        """The view area as displayed (size x width x 3), read back from the window surface."""
         if not self.is_open:
             raise RuntimeError("the operator window is not open")
         pixels = self.pg.surfarray.array3d(self.screen)  # (W, H, 3)
-        return np.ascontiguousarray(pixels.swapaxes(0, 1)[: self.size, : self.size])
+        return np.ascontiguousarray(pixels.swapaxes(0, 1)[: self.size, : self.width])
 
     # -- events -------------------------------------------------------------------------------------
     def pump(self) -> None:
@@ -174,11 +178,11 @@ _WINDOW: GameWindow | None = None
 _USERS = 0
 
 
-def acquire_window(size: int = 512, title: str = "lerobot-blindfold") -> GameWindow:
+def acquire_window(size: int = 512, title: str = "lerobot-blindfold", width: int | None = None) -> GameWindow:
     """The process's window (created on first use; a later caller's ``size`` is ignored, with a note)."""
     global _WINDOW, _USERS
     if _WINDOW is None:
-        _WINDOW = GameWindow(size, title)
+        _WINDOW = GameWindow(size, title, width)
     elif size != _WINDOW.size:
         logging.info("operator window is already %d px; ignoring a request for %d px", _WINDOW.size, size)
     _USERS += 1
