@@ -78,10 +78,14 @@ class HumanExpertConfig(ExpertConfig):
 
     window_size: int = 512
     """Side of the window in pixels (peg: its height; the two wrist views side by side make it twice as wide)."""
+    assist: bool = True
+    """Peg: hold the axes the operator does not command, as the scripted experts do (level the peg, keep x, y
+    and yaw where they were left). Without it the peg drifts and tilts on its own."""
 
     def build(self, game: str, env_options: dict[str, Any] | None = None) -> Expert:
         if game == "peg":
-            return _load("lerobot_blindfold.peg.teleop:PegKeyboardExpert")(window_size=self.window_size)
+            return _load("lerobot_blindfold.peg.teleop:PegKeyboardExpert")(window_size=self.window_size,
+                                                                          assist=self.assist)
         from .human import HumanGameExpert
 
         return HumanGameExpert(game=game, window_size=self.window_size)
