@@ -2,7 +2,7 @@
 
 pygame has a single display, so the blindfolded robot (which shows the masked cameras) and a keyboard
 teleoperator (which reads keys) share one ``GameWindow``, acquired and released by reference count. The
-frame fills a square area at the top, scaled with nearest-neighbour (1:1 for a 512 px render in a 512 px
+frame fills the area at the top (square, or ``width`` wide), scaled with nearest-neighbour (1:1 for a 512 px render in a 512 px
 window: the shown pixels are the masked view's pixels); a status bar below it holds the counter, so no
 text covers the view. pygame is imported when the window opens, never at import time.
 """
@@ -24,6 +24,10 @@ _EVENT_BUFFER = 512
 
 def import_pygame() -> Any:
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    # SDL would draw the window surface through its own GLX context; on a real X display that clashes with
+    # MuJoCo's EGL context in the same process (X Error BadAccess in X_GLXMakeCurrent, whichever opens first).
+    # A software framebuffer costs nothing at these sizes.
+    os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")
     with warnings.catch_warnings():  # pygame 2.6 imports the deprecated pkg_resources
         warnings.simplefilter("ignore", UserWarning)
         import pygame
