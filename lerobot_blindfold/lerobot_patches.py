@@ -23,6 +23,10 @@ still exists: a moved target gives a warning and leaves LeRobot as it is (never 
   ``lerobot.scripts.lerobot_record`` looked up at call time (``log_visualization_data``,
   ``init_keyboard_listener``), so the robot rebinds the first to show masked images, the teleoperator the second
   to keep the arrows for the game. LeRobot would need an operator-view hook in ``record_loop`` to drop them.
+- ``gym_hil_mujoco4`` (applied only by who runs gym-hil's own envs: ``benchmarks/peg_speed.py``, its reference):
+  gym-hil 0.1.14's operational-space controller calls ``mj_fullM(model, M, data.qM)``, which MuJoCo 4 replaced by
+  ``mj_fullM(model, data, M)``; exactly that call is adapted, nothing else. Our peg env only loads gym-hil's
+  Panda model, so plugins never need it. (Upstream: a gym-hil release for MuJoCo >= 3.9.)
 """
 
 from __future__ import annotations
@@ -218,6 +222,51 @@ def rebind(module_name: str, name: str, make: Callable[[Any], Any]) -> Callable[
         module.__dict__[name] = original
 
     return undo
+
+
+def gym_hil_mujoco4() -> bool:
+    """Let gym-hil's opspace controller run on MuJoCo 4; False (with a warning) when its target moved."""
+    import importlib
+
+    import mujoco
+
+    try:
+        ops = importlib.import_module("gym_hil.controllers.opspace")
+        env_mod = importlib.import_module("gym_hil.mujoco_gym_env")
+    except ImportError as e:
+        warnings.warn(f"lerobot_blindfold: gym-hil patch skipped ({e})", stacklevel=2)
+        return False
+    if getattr(env_mod, "_lerobot_blindfold_patched", False):
+        return True
+    if not hasattr(env_mod, "opspace") or not hasattr(ops, "mujoco"):
+        warnings.warn("lerobot_blindfold: gym-hil's opspace moved; its envs are left unpatched", stacklevel=2)
+        return False
+
+    class _Inertia:
+        def __init__(self, data: mujoco.MjData) -> None:
+            self.data = data
+
+    class _Data:
+        def __init__(self, data: mujoco.MjData) -> None:
+            self._data = data
+
+        def __getattr__(self, name: str) -> Any:
+            return _Inertia(self._data) if name == "qM" else getattr(self._data, name)
+
+    class _Mujoco:
+        def __getattr__(self, name: str) -> Any:
+            fn = getattr(mujoco, name)
+            if name == "mj_fullM":
+                return lambda model, dst, inertia: mujoco.mj_fullM(model, inertia.data, dst)
+            if not callable(fn):
+                return fn
+            return lambda *args, **kw: fn(*[a._data if isinstance(a, _Data) else a for a in args], **kw)
+
+    original = env_mod.opspace
+    ops.mujoco = _Mujoco()
+    env_mod.opspace = lambda *args, data, **kw: original(*args, data=_Data(data), **kw)
+    env_mod._lerobot_blindfold_patched = True
+    return True
 
 
 def apply() -> None:

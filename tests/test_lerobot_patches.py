@@ -121,3 +121,26 @@ def test_rebind_replaces_a_module_global_until_undone_and_warns_when_it_moved(mo
     assert lerobot_patches.rebind("not_loaded_module", "show", lambda o: o) is None
     with pytest.warns(UserWarning, match="fake_lerobot_script.moved not found"):
         assert lerobot_patches.rebind("fake_lerobot_script", "moved", lambda o: o) is None
+
+
+def test_gym_hil_patch_lets_its_controller_run_on_mujoco4() -> None:
+    """gym-hil's own env (the peg benchmark's reference) fails on MuJoCo 4 without the patch, steps with it."""
+    pytest.importorskip("gym_hil")
+    import subprocess
+    import sys
+
+    code = (
+        "import os, sys; os.environ.setdefault('MUJOCO_GL', 'egl')\n"
+        "import gymnasium as gym, numpy as np\n"
+        "from lerobot_blindfold import lerobot_patches\n"
+        "if sys.argv[1] == 'patched': assert lerobot_patches.gym_hil_mujoco4()\n"
+        "import gym_hil\n"
+        "env = gym.make('gym_hil/PandaPickCubeBase-v0', image_obs=False, disable_env_checker=True).unwrapped\n"
+        "env.reset(seed=0)\n"
+        "obs, *_ = env.step(np.full(7, 0.1, np.float32))\n"
+        "print('stepped', type(obs).__name__)\n"
+    )
+    runs = {m: subprocess.run([sys.executable, "-c", code, m], capture_output=True, text=True, timeout=120)
+            for m in ("plain", "patched")}
+    assert runs["patched"].returncode == 0 and "stepped" in runs["patched"].stdout, runs["patched"].stderr[-2000:]
+    assert runs["plain"].returncode != 0 and "mj_fullM" in runs["plain"].stderr
