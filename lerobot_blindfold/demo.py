@@ -15,7 +15,7 @@ from PIL import Image, ImageDraw
 from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoBlindfoldConfig
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig, RandomExpertConfig
-from lerobot_blindfold.record.sources import ProcgenSource
+from lerobot_blindfold.record.procgen_source import ProcgenSource
 
 
 def play(source: ProcgenSource, env, expert, blindfold, level: int, seed: int) -> tuple[bool, list]:

@@ -23,6 +23,7 @@ import numpy as np
 
 from lerobot_blindfold.peg.shapes import quat_yaw
 from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv, MazeEnv
+from lerobot_blindfold.record.journal import META_FILE, discarded_attempts
 
 
 def visitation(cells: list[tuple[int, int]], accessible: int) -> dict[str, float]:
@@ -76,7 +77,7 @@ def _peg_rows(root: Path) -> list[dict[str, Any]]:
 
 def dataset_metrics(root: Path) -> dict[str, Any]:
     """Metrics of every episode of a lerobot-blindfold dataset, and their summary."""
-    meta = json.loads((root / "meta" / "blindfold.json").read_text())
+    meta = json.loads((root / "meta" / META_FILE).read_text())
     env_meta = meta["env"]
     game = env_meta["game"]
     if game not in ("maze", "heist", "peg"):
@@ -100,7 +101,6 @@ def dataset_metrics(root: Path) -> dict[str, Any]:
 
 def _success_rate(root: Path, meta: dict[str, Any]) -> float:
     """The expert's success over every attempt: kept episodes plus those ``keep_failed=false`` discarded."""
-    from lerobot_blindfold.record.journal import discarded_attempts
 
     attempts = [ep["success"] for ep in meta["episodes"]] + [False for _ in discarded_attempts(root)]
     return float(np.mean(attempts)) if attempts else float("nan")
@@ -146,8 +146,8 @@ def run(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap.add_argument("--json", type=Path, default=None, help="also write the results (with per-episode rows) here")
     args = ap.parse_args(argv)
     for root in args.roots:
-        if not (root / "meta" / "blindfold.json").is_file():
-            raise SystemExit(f"error: {root} is not a lerobot-blindfold dataset (no meta/blindfold.json)")
+        if not (root / "meta" / META_FILE).is_file():
+            raise SystemExit(f"error: {root} is not a lerobot-blindfold dataset (no meta/{META_FILE})")
     results = [dataset_metrics(root) for root in args.roots]
     print(markdown_table(results))
     if args.json:

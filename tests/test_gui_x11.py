@@ -1,7 +1,7 @@
 """The operator GUIs on a real X server (Xvfb), not SDL's dummy driver: maze, heist and peg record end to end.
 
 The peg window used to die with ``X Error BadAccess (X_GLXMakeCurrent)`` once pygame's X11 window and
-MuJoCo's EGL renderer shared the process; ``teleop.window.import_pygame`` now gives SDL a software framebuffer.
+MuJoCo's EGL renderer shared the process; ``ui.window.import_pygame`` now gives SDL a software framebuffer.
 Skipped where no ``Xvfb`` binary exists (``.ci/setup`` installs it where it may use apt).
 """
 

@@ -15,7 +15,7 @@ from lerobot_blindfold.experts.heist import (
 from lerobot_blindfold.experts.heist_perception import HeistPerception
 from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv
 from lerobot_blindfold.procgen.heist_physics import EX, EY
-from lerobot_blindfold.record.sources import ProcgenSource
+from lerobot_blindfold.record.procgen_source import ProcgenSource
 
 SOURCE = ProcgenSource(BlindfoldHeistEnv())
 BLINDFOLD = LocalViewConfig().pipeline("heist")  # radius 1/6 of the frame, as the authors' GUI

@@ -13,8 +13,8 @@ import pytest
 from lerobot_blindfold.blindfolds.config import LocalViewConfig
 from lerobot_blindfold.experts.human import HumanGameExpert
 from lerobot_blindfold.procgen.gym_env import MazeEnv
-from lerobot_blindfold.teleop.game_input import direction_action
-from lerobot_blindfold.teleop.window import acquire_window, import_pygame, release_window
+from lerobot_blindfold.ui.game_input import direction_action
+from lerobot_blindfold.ui.window import acquire_window, import_pygame, release_window
 
 pg = import_pygame()
 

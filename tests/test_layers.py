@@ -1,21 +1,24 @@
-"""The simulators are pure: the game cores, the peg env and its game-side parts import neither torch, LeRobot nor
-draccus (each module is imported alone in a fresh interpreter), so they stay usable and fast without them."""
+"""The layering holds: ``tools.check_layers`` passes (and catches circles, upward imports and impure simulators
+planted in a copy of the package), and the simulators with the scripted experts really load neither torch,
+LeRobot nor draccus (each module imported alone in a fresh interpreter)."""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from lerobot_blindfold.tools.check_layers import check
+
 PKG = Path(__file__).resolve().parents[1] / "lerobot_blindfold"
 SIMULATORS = sorted(
     [f"lerobot_blindfold.procgen.{p.stem}" for p in (PKG / "procgen").glob("*.py") if p.stem != "__init__"]
-    + [f"lerobot_blindfold.peg.{m}" for m in ("env", "scene", "controller", "shapes", "meshes", "perception", "mask",
-                                              "experts")]
+    + [f"lerobot_blindfold.peg.{p.stem}" for p in (PKG / "peg").glob("*.py") if p.stem != "__init__"]
     + ["lerobot_blindfold.blindfolds.masks", "lerobot_blindfold.experts.base", "lerobot_blindfold.experts.maze",
-       "lerobot_blindfold.experts.heist"]
+       "lerobot_blindfold.experts.heist", "lerobot_blindfold.experts.peg"]
 )
 FORBIDDEN = ("torch", "lerobot", "draccus")
 
@@ -33,6 +36,30 @@ def test_simulator_modules_import_no_framework() -> None:
     assert not leaks, f"simulator modules importing {FORBIDDEN}: {leaks}"
 
 
-@pytest.mark.parametrize("module", ["lerobot_blindfold.peg.evaluate_experts", "lerobot_blindfold.peg.teleop"])
+@pytest.mark.parametrize("module", ["lerobot_blindfold.experiments.peg_experts", "lerobot_blindfold.experts.peg_human"])
 def test_game_side_tools_load_no_torch_or_lerobot(module) -> None:
     assert loaded_frameworks(module, ("torch", "lerobot")) == []
+
+
+def test_the_package_layering_holds() -> None:
+    assert check() == []
+
+
+def test_check_layers_catches_circles_upward_imports_and_framework_imports(tmp_path: Path) -> None:
+    pkg = tmp_path / "lerobot_blindfold"
+    shutil.copytree(PKG, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    with open(pkg / "peg" / "shapes.py", "a") as f:
+        f.write("\nimport torch\nfrom lerobot_blindfold.record.sources import episode_seed\n")
+    with open(pkg / "experts" / "base.py", "a") as f:
+        f.write("\nfrom lerobot_blindfold.experts import maze\n")  # maze imports base at module level
+    problems = check(pkg)
+    assert any("simulator module lerobot_blindfold.peg.shapes imports torch" in p for p in problems), problems
+    assert any("peg.shapes (simulators) imports lerobot_blindfold.record.sources (recording), a higher layer" in p
+               for p in problems), problems
+    assert any(p.startswith("import circle between packages:") and "peg" in p and "record" in p
+               for p in problems), problems
+    assert any(p == "import circle between modules: lerobot_blindfold.experts.base <-> lerobot_blindfold.experts.maze"
+               for p in problems), problems
+    proc = subprocess.run([sys.executable, "-m", "lerobot_blindfold.tools.check_layers"], capture_output=True,
+                          text=True, cwd=tmp_path)
+    assert proc.returncode == 1 and "layering problem(s)" in proc.stdout

@@ -11,7 +11,7 @@ from lerobot_blindfold.experts.maze import BlindfoldedMazeExpert, InformedMazeEx
 from lerobot_blindfold.procgen.gym_env import MazeEnv
 from lerobot_blindfold.procgen.maze import GOAL, WALL
 from lerobot_blindfold.procgen.mazegen import SPACE
-from lerobot_blindfold.record.sources import ProcgenSource
+from lerobot_blindfold.record.procgen_source import ProcgenSource
 
 SOURCE = ProcgenSource(BlindfoldMazeEnv())
 

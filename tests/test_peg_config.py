@@ -17,7 +17,7 @@ if importlib.util.find_spec("gym_hil") is None:
 from lerobot.envs.utils import env_to_policy_features, preprocess_observation  # noqa: E402
 
 from lerobot_blindfold.envs.peg_config import BlindfoldPegEnv  # noqa: E402
-from lerobot_blindfold.peg.experts import InformedPegExpert  # noqa: E402
+from lerobot_blindfold.experts.peg import InformedPegExpert  # noqa: E402
 from lerobot_blindfold.peg.shapes import SHAPES, TRAIN_SHAPES  # noqa: E402
 
 

@@ -15,7 +15,7 @@ if importlib.util.find_spec("gym_hil") is None:  # find_spec, not import: gym_hi
 from lerobot_blindfold.envs.peg_config import GYM_ID, register_gym_id  # noqa: E402
 from lerobot_blindfold.peg.controller import GAINS  # noqa: E402
 from lerobot_blindfold.peg.env import PegInsertionEnv, yaw_of  # noqa: E402
-from lerobot_blindfold.peg.experts import InformedPegExpert  # noqa: E402
+from lerobot_blindfold.experts.peg import InformedPegExpert  # noqa: E402
 from lerobot_blindfold.peg.shapes import SHAPES  # noqa: E402
 
 Z_FORCE_LIMIT = float(GAINS.force_limit[2])  # 20 N

@@ -16,7 +16,7 @@ from lerobot_blindfold.envs.peg_config import BlindfoldPegEnv  # noqa: E402
 from lerobot_blindfold.peg.env import PegInsertionEnv  # noqa: E402
 from lerobot_blindfold.peg.mask import apply_hole_mask, hole_masks, masked_images, operator_view  # noqa: E402
 from lerobot_blindfold.peg.meshes import SLOT_DISC_RADIUS  # noqa: E402
-from lerobot_blindfold.peg.record_source import PegSource  # noqa: E402
+from lerobot_blindfold.record.peg_source import PegSource  # noqa: E402
 from lerobot_blindfold.peg.scene import HIDDEN_GROUP, WRIST_CAMERAS, WRIST_FOVY  # noqa: E402
 from lerobot_blindfold.peg.shapes import BOARD_HEIGHT, get_shape, hole_outline  # noqa: E402
 

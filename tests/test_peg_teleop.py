@@ -21,8 +21,8 @@ from lerobot_blindfold.experts.base import EpisodeControl  # noqa: E402
 from lerobot_blindfold.peg.env import PegInsertionEnv  # noqa: E402
 from lerobot_blindfold.peg.mask import apply_hole_mask, operator_view  # noqa: E402
 from lerobot_blindfold.peg.shapes import quat_yaw  # noqa: E402
-from lerobot_blindfold.peg.teleop import PegKeyboardExpert, view_frame  # noqa: E402
-from lerobot_blindfold.teleop.window import import_pygame  # noqa: E402
+from lerobot_blindfold.experts.peg_human import PegKeyboardExpert, view_frame  # noqa: E402
+from lerobot_blindfold.ui.window import import_pygame  # noqa: E402
 
 pg = import_pygame()
 

@@ -28,7 +28,7 @@ from lerobot_blindfold.robots.config_sim import BlindfoldSimMazeRobotConfig
 from lerobot_blindfold.teleop.config_keyboard import BlindfoldKeyboardTeleopConfig
 from lerobot_blindfold.teleop.config_scripted import BlindfoldScriptedTeleopConfig
 from lerobot_blindfold.teleop.link import LINK
-from lerobot_blindfold.teleop.window import import_pygame
+from lerobot_blindfold.ui.window import import_pygame
 
 pg = import_pygame()
 

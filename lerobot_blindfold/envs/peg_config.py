@@ -9,6 +9,7 @@ shape) and the same seed gives the same episodes. The two shape sets must not ov
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import gymnasium as gym
 from lerobot.configs.types import FeatureType, PolicyFeature
@@ -66,6 +67,8 @@ def _features_map() -> dict[str, str]:
 @dataclass
 class BlindfoldPegEnv(EnvConfig):
     """Peg insertion (Franka Panda, 10 shapes, two 128x128 wrist cameras, 6-DoF end-effector deltas at 10 Hz)."""
+
+    recorder_source: ClassVar[str] = "lerobot_blindfold.record.peg_source:PegSource"  # what records it
 
     task: str | None = "PegInsertion-v0"
     fps: int = 10

@@ -8,6 +8,7 @@ seed gives the same levels, and the two ranges are checked to be disjoint.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import gymnasium as gym
 from lerobot.configs.types import FeatureType, PolicyFeature
@@ -36,6 +37,8 @@ def _features_map() -> dict[str, str]:
 @dataclass
 class _ProcgenEnvConfig(EnvConfig):
     """Shared fields of the Procgen game configs."""
+
+    recorder_source: ClassVar[str] = "lerobot_blindfold.record.procgen_source:ProcgenSource"  # what records it
 
     fps: int = 15
     distribution_mode: str = "easy"

@@ -20,8 +20,8 @@ SCRIPTED: dict[tuple[str, str], str] = {
     ("blindfolded", "maze"): "lerobot_blindfold.experts.maze:BlindfoldedMazeExpert",
     ("informed", "heist"): "lerobot_blindfold.experts.heist:InformedHeistExpert",
     ("blindfolded", "heist"): "lerobot_blindfold.experts.heist:BlindfoldedHeistExpert",
-    ("informed", "peg"): "lerobot_blindfold.peg.experts:InformedPegExpert",
-    ("blindfolded", "peg"): "lerobot_blindfold.peg.experts:BlindfoldedPegExpert",
+    ("informed", "peg"): "lerobot_blindfold.experts.peg:InformedPegExpert",
+    ("blindfolded", "peg"): "lerobot_blindfold.experts.peg:BlindfoldedPegExpert",
 }
 GAME_MOVES = REDUCED_ACTIONS  # the moves the scripted experts use: the envs' reduced action set
 
@@ -84,7 +84,7 @@ class HumanExpertConfig(ExpertConfig):
 
     def build(self, game: str, env_options: dict[str, Any] | None = None) -> Expert:
         if game == "peg":
-            return _load("lerobot_blindfold.peg.teleop:PegKeyboardExpert")(window_size=self.window_size,
+            return _load("lerobot_blindfold.experts.peg_human:PegKeyboardExpert")(window_size=self.window_size,
                                                                           assist=self.assist)
         from .human import HumanGameExpert
 

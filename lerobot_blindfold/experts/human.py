@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_blindfold.teleop.game_input import Command, GameInput, check_game
-from lerobot_blindfold.teleop.window import GameWindow, acquire_window, import_pygame, release_window
+from lerobot_blindfold.ui.game_input import Command, GameInput, check_game
+from lerobot_blindfold.ui.window import GameWindow, acquire_window, import_pygame, release_window
 
 from .base import EpisodeControl, Expert
 

@@ -21,7 +21,8 @@ import numpy as np
 JOURNAL_DIR = ".journal"
 DISCARDED_FILE = "discarded.jsonl"  # one JSON line per attempt not kept (keep_failed=false)
 SNAPSHOT_DIR = ".snapshot"
-SNAPSHOT_META = ("info.json", "stats.json", "tasks.parquet", "blindfold.json")
+META_FILE = "blindfold.json"  # meta/<this>: the recording's settings and one row per episode
+SNAPSHOT_META = ("info.json", "stats.json", "tasks.parquet", META_FILE)
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:

@@ -33,6 +33,7 @@ from lerobot_blindfold.experts.base import EpisodeControl
 from lerobot_blindfold.experts.config import ExpertConfig, InformedExpertConfig
 
 from .journal import (
+    META_FILE,
     DatasetBusyError,
     DatasetLock,
     Journal,
@@ -45,7 +46,6 @@ from .journal import (
 from .v3_writer import append_episodes
 from .sources import EpisodeSpec, Source, make_source
 
-META_FILE = "blindfold.json"
 TASKS = {
     "maze": "Find the cheese in the maze.",
     "heist": "Collect the keys in order, open the locks, take the gem.",

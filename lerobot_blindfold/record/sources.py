@@ -6,13 +6,12 @@ operator gets (before the blindfold) and the raw frame the dataset keeps. The tw
 
 from __future__ import annotations
 
+import importlib
 import zlib
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-
-from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv, MazeEnv, ProcgenEnv
 
 
 @dataclass(frozen=True)
@@ -34,103 +33,41 @@ def episode_seed(base_seed: int, task: int | str, repeat: int) -> int:
 
 
 class Source(Protocol):
+    """One env family as the recorder sees it (``procgen_source.py``, ``peg_source.py``)."""
+
     game: str
     fps: int
 
-    def features(self, video: bool) -> dict[str, dict]: ...
-    def plan(self, repeats: int, base_seed: int) -> list[EpisodeSpec]: ...
-    def make_env(self) -> Any: ...
-    def reset(self, env: Any, spec: EpisodeSpec) -> dict[str, np.ndarray]: ...
-    def view(self, env: Any, obs: dict[str, np.ndarray], with_render: bool) -> dict[str, np.ndarray]: ...
-    def to_env_action(self, action: Any) -> Any: ...
-    def frame(self, obs: dict[str, np.ndarray], action: Any, reward: float, done: bool, spec: EpisodeSpec) -> dict: ...
-    def describe(self) -> dict[str, Any]: ...
-
-
-class ProcgenSource:
-    """Maze and heist: one episode per (training level, repeat); frames keep the raw 64x64 observation."""
-
-    def __init__(self, env_cfg: Any) -> None:
-        self.cfg = env_cfg
-        self.game = "maze" if env_cfg.type == "blindfold_maze" else "heist"
-        self.fps = env_cfg.fps
-        self.levels = env_cfg.train_range
-        if env_cfg.action_set == "reduced":
-            moves = REDUCED_ACTIONS[self.game]
-            self._to_env = {m: i for i, m in enumerate(moves)}
-        else:
-            self._to_env = None
-
     def features(self, video: bool) -> dict[str, dict]:
-        return {
-            "observation.image": {
-                "dtype": "video" if video else "image",
-                "shape": (64, 64, 3),
-                "names": ["height", "width", "channels"],
-            },
-            "action": {"dtype": "int64", "shape": (1,), "names": ["action"]},
-            "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
-            "next.done": {"dtype": "bool", "shape": (1,), "names": None},
-            "level_seed": {"dtype": "int64", "shape": (1,), "names": None},
-        }
+        """The dataset's features (LeRobot's ``features`` dict); images as video when ``video``."""
 
     def plan(self, repeats: int, base_seed: int) -> list[EpisodeSpec]:
-        if self.levels.num_levels > 1_000_000:
-            raise ValueError(f"refusing to plan {self.levels.num_levels} levels; pass a bounded --env.train_levels")
-        return [
-            EpisodeSpec(level, r, episode_seed(base_seed, level, r)) for level in self.levels for r in range(repeats)
-        ]
+        """Every episode to record, in order: ``repeats`` per task, each with its own stable seed."""
 
-    def make_env(self) -> ProcgenEnv:
-        cls = MazeEnv if self.game == "maze" else HeistEnv
-        return cls(render_mode="rgb_array", **self.cfg.gym_kwargs)
+    def make_env(self) -> Any:
+        """A fresh gymnasium env for recording."""
 
-    def reset(self, env: ProcgenEnv, spec: EpisodeSpec) -> dict[str, np.ndarray]:
-        obs, _ = env.reset(options={"level_seed": int(spec.task)})
-        return obs
+    def reset(self, env: Any, spec: EpisodeSpec) -> dict[str, np.ndarray]:
+        """Start ``spec``'s episode (its level or shape, its seed); the first observation."""
 
-    def view(self, env: ProcgenEnv, obs: dict[str, np.ndarray], with_render: bool) -> dict[str, np.ndarray]:
-        # Copies: the blindfold writes into the view, and the dataset keeps `obs` untouched.
-        row, col = env.agent_pixel(64)
-        view = {"pixels": obs["pixels"].copy(), "agent_center": np.array([row / 64.0, col / 64.0])}
-        if with_render:
-            view["render"] = env.render()
-        return view
+    def view(self, env: Any, obs: dict[str, np.ndarray], with_render: bool) -> dict[str, np.ndarray]:
+        """The operator's view before the blindfold: copies, never ``obs``'s arrays (the blindfold paints it)."""
 
-    def to_env_action(self, action: int) -> int:
-        """Experts speak Procgen indices; a reduced action set records the index within that set."""
-        if self._to_env is None:
-            return int(action)
-        if int(action) not in self._to_env:
-            raise ValueError(f"action {action} is not in the reduced {self.game} set {sorted(self._to_env)}")
-        return self._to_env[int(action)]
+    def to_env_action(self, action: Any) -> Any:
+        """An expert's action as the env (and the dataset) take it; a clear error for an invalid one."""
 
-    def frame(self, obs: dict[str, np.ndarray], action: int, reward: float, done: bool, spec: EpisodeSpec) -> dict:
-        return {
-            "observation.image": obs["pixels"],
-            "action": np.array([action], dtype=np.int64),
-            "next.reward": np.array([reward], dtype=np.float32),
-            "next.done": np.array([done], dtype=bool),
-            "level_seed": np.array([int(spec.task)], dtype=np.int64),
-        }
+    def frame(self, obs: dict[str, np.ndarray], action: Any, reward: float, done: bool, spec: EpisodeSpec) -> dict:
+        """The dataset row of one step: the raw observation, the action and its outcome."""
 
     def describe(self) -> dict[str, Any]:
-        return {
-            "type": self.cfg.type,
-            "game": self.game,
-            "levels": str(self.levels),
-            "fps": self.fps,
-            **self.cfg.gym_kwargs,
-        }
+        """Everything about the env that shapes an episode (stored in meta; a resume must match it)."""
 
 
 def make_source(env_cfg: Any) -> Source:
-    if env_cfg.type in ("blindfold_maze", "blindfold_heist"):
-        return ProcgenSource(env_cfg)
-    if env_cfg.type == "blindfold_peg":
-        from lerobot_blindfold.peg.record_source import PegSource
-
-        return PegSource(env_cfg)
-    raise ValueError(
-        f"--env.type={env_cfg.type!r} cannot be recorded; choose blindfold_maze, blindfold_heist or blindfold_peg"
-    )
+    """The source an env config declares (``recorder_source``, "module:Class"): record/ names no game."""
+    target = getattr(type(env_cfg), "recorder_source", None)
+    if not target:
+        raise ValueError(f"--env.type={getattr(env_cfg, 'type', env_cfg)!r} cannot be recorded; choose "
+                         "blindfold_maze, blindfold_heist or blindfold_peg")
+    module, name = target.split(":")
+    return getattr(importlib.import_module(module), name)(env_cfg)

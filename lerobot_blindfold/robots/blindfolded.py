@@ -31,7 +31,7 @@ from lerobot.robots.utils import make_robot_from_config
 
 from lerobot_blindfold.lerobot_patches import rebind
 from lerobot_blindfold.teleop.link import LINK
-from lerobot_blindfold.teleop.window import GameWindow, acquire_window, release_window
+from lerobot_blindfold.ui.window import GameWindow, acquire_window, release_window
 
 from .config_blindfolded import BlindfoldedRobotConfig
 

@@ -20,7 +20,7 @@ from lerobot.robots.robot import Robot
 
 from lerobot_blindfold.procgen.core import NUM_ACTIONS
 from lerobot_blindfold.procgen.gym_env import HeistEnv, MazeEnv, ProcgenEnv
-from lerobot_blindfold.teleop.game_input import NOOP
+from lerobot_blindfold.ui.game_input import NOOP
 from lerobot_blindfold.teleop.link import LINK
 
 from .config_sim import BlindfoldSimHeistRobotConfig, BlindfoldSimMazeRobotConfig, _SimGameConfig

@@ -22,11 +22,11 @@ from typing import Any
 from lerobot.teleoperators.teleoperator import Teleoperator
 
 from lerobot_blindfold.lerobot_patches import rebind
+from lerobot_blindfold.ui.game_input import NOOP, Command, GameInput, check_game
+from lerobot_blindfold.ui.window import GameWindow, acquire_window, import_pygame, release_window
 
 from .config_keyboard import BlindfoldKeyboardTeleopConfig
-from .game_input import NOOP, Command, GameInput, check_game
 from .link import LINK
-from .window import GameWindow, acquire_window, import_pygame, release_window
 
 RECORD_MODULE = "lerobot.scripts.lerobot_record"
 

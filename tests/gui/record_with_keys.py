@@ -17,7 +17,7 @@ from lerobot_blindfold.envs.peg_config import BlindfoldPegEnv
 from lerobot_blindfold.envs.procgen_configs import BlindfoldHeistEnv, BlindfoldMazeEnv
 from lerobot_blindfold.experts.config import HumanExpertConfig
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
-from lerobot_blindfold.teleop import window as window_module
+from lerobot_blindfold.ui import window as window_module
 
 
 def press_keys(pg, keys: list[int], hold: bool, stop: threading.Event) -> None:

@@ -22,6 +22,7 @@ def make_blindfolded_bc_pre_post_processors(
     PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
-    """Rename -> add batch dim -> device -> normalise (state MEAN_STD; frames and actions IDENTITY by default);
+    """Rename -> add batch dim -> device -> normalise (frames and state MEAN_STD, actions IDENTITY by default:
+    the config's `normalization_mapping`);
     unnormalise -> cpu. Discrete action indices pass through unchanged (ACTION must stay IDENTITY for them)."""
     return make_default_pre_post_processors(config, dataset_stats)

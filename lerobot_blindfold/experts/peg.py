@@ -24,12 +24,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from lerobot_blindfold.experts.base import Expert
+from .base import Expert
 
-from .controller import ACTION_SCALE_POS, ACTION_SCALE_ROT
-from .perception import HoleLocator, quat_to_mat
-from .scene import PEG_BELOW_TCP
-from .shapes import BOARD_HEIGHT, SHAPES, fold_yaw, get_shape, quat_yaw
+from lerobot_blindfold.peg.controller import ACTION_SCALE_POS, ACTION_SCALE_ROT
+from lerobot_blindfold.peg.perception import HoleLocator, quat_to_mat
+from lerobot_blindfold.peg.scene import PEG_BELOW_TCP
+from lerobot_blindfold.peg.shapes import BOARD_HEIGHT, SHAPES, fold_yaw, get_shape, quat_yaw
 
 HOVER = 0.005  # tip height over the board top where the informed expert aligns (m)
 YAW_LIMIT = np.deg2rad(105.0)  # stay inside the env's +-110 deg safety box

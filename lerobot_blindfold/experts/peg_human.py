@@ -28,13 +28,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from lerobot_blindfold.experts.base import EpisodeControl, Expert
-from lerobot_blindfold.teleop.window import GameWindow, acquire_window, import_pygame, release_window
+from lerobot_blindfold.peg.controller import ACTION_SCALE_POS, ACTION_SCALE_ROT
+from lerobot_blindfold.peg.scene import WRIST_CAMERAS
+from lerobot_blindfold.peg.shapes import quat_yaw
+from lerobot_blindfold.ui.window import GameWindow, acquire_window, import_pygame, release_window
 
-from .controller import ACTION_SCALE_POS, ACTION_SCALE_ROT
-from .experts import level_action
-from .scene import WRIST_CAMERAS
-from .shapes import quat_yaw
+from .base import EpisodeControl, Expert
+from .peg import level_action
 
 DEADZONE = 0.15
 # key name -> (action index, sign)

@@ -1,6 +1,6 @@
 """Success rate, steps and yaw coverage of the scripted peg experts, per shape (the paper's Tables 1 and 4).
 
-    python -m lerobot_blindfold.peg.evaluate_experts [--episodes 20] [--shapes square,star] [--noise 0]
+    python -m lerobot_blindfold.experiments.peg_experts [--episodes 20] [--shapes square,star] [--noise 0]
         [--clearance_mm 1.0]
 
 Episodes use reset seeds 1000, 1001, ...; the informed expert reads the env, the blindfolded one sees the
@@ -19,11 +19,11 @@ import numpy as np
 from lerobot_blindfold.blindfolds.masks import add_noise
 from lerobot_blindfold.metrics import yaw_exploration
 
-from .env import PegInsertionEnv, yaw_of
-from .experts import BlindfoldedPegExpert, InformedPegExpert
-from .mask import apply_hole_mask, operator_view
-from .scene import WRIST_CAMERAS
-from .shapes import SHAPES
+from lerobot_blindfold.experts.peg import BlindfoldedPegExpert, InformedPegExpert
+from lerobot_blindfold.peg.env import PegInsertionEnv, yaw_of
+from lerobot_blindfold.peg.mask import apply_hole_mask, operator_view
+from lerobot_blindfold.peg.scene import WRIST_CAMERAS
+from lerobot_blindfold.peg.shapes import SHAPES
 
 
 def run_episode(env: PegInsertionEnv, expert: Any, seed: int, blind: bool, noise: int = 0) -> dict[str, float]:

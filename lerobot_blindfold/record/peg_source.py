@@ -10,11 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_blindfold.record.sources import EpisodeSpec, episode_seed
+from lerobot_blindfold.peg.env import STATE_DIM, PegInsertionEnv
+from lerobot_blindfold.peg.mask import operator_view
+from lerobot_blindfold.peg.scene import WRIST_CAMERAS
 
-from .env import STATE_DIM, PegInsertionEnv
-from .mask import operator_view
-from .scene import WRIST_CAMERAS
+from .sources import EpisodeSpec, episode_seed
+
 
 
 class PegSource:

@@ -1,0 +1,1 @@
+"""Developer tools (``python -m lerobot_blindfold.tools.check_layers``)."""
