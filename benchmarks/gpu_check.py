@@ -138,7 +138,7 @@ def project(preset: str, frames_per_s: float, eval_fps: float, mem_gb: float, gp
     from lerobot_blindfold.experiments.run import epochs_to_steps, parse_args
 
     cfg = parse_args([f"--preset={preset}"])
-    steps_per_s = frames_per_s / (cfg.batch_size * cfg.history)
+    steps_per_s = frames_per_s / (cfg.batch_size * cfg.policy.history)
     levels = 200 if cfg.game != "peg" else len(cfg.train_shapes.split(","))
     train_s = evals = 0.0
     for arm in cfg.arm_specs:

@@ -63,6 +63,13 @@ def test_tiny_experiment_end_to_end_and_resume(tiny_experiment) -> None:
         with Image.open(out / png) as im:
             assert im.size[0] > 400 and im.size[1] > 200
     assert json.loads(json.dumps(results["arms"]["informed"]["final"])) == saved["arms"]["informed"]["final"]
+    # results.json is the typed results' JSON, and reads back into them unchanged; the table renders from them.
+    from lerobot_blindfold.experiments.report import markdown
+    from lerobot_blindfold.experiments.results import Results
+
+    typed = Results.from_json(saved)
+    assert json.loads(json.dumps(typed.to_json())) == saved
+    assert markdown(typed) + "\n" == table and typed.arms["blindfolded"].curves["train_levels"].steps == [4, 8]
 
     # Re-running reuses every recording, checkpoint and evaluation.
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.suffix in (".json", ".log", ".safetensors")
@@ -73,7 +80,7 @@ def test_tiny_experiment_end_to_end_and_resume(tiny_experiment) -> None:
     assert not changed, changed
 
     # A rerun whose settings would change what a cached stage holds is refused, naming the field.
-    for flag, field in (("--hidden_dim=64", "hidden_dim"), ("--eval_episodes=4", "eval_episodes"),
+    for flag, field in (("--policy.hidden_dim=64", "policy.hidden_dim"), ("--eval_episodes=4", "eval_episodes"),
                         ("--unseen_levels=5000:max", "unseen_levels"), ("--episodes_per_level=3", "episodes_per_level")):
         with pytest.raises(SystemExit, match=rf"cannot resume .*: --{field}=.* here but .* in its config.json"):
             run_experiment([*TINY, flag, f"--output_dir={out}"])
@@ -96,6 +103,25 @@ def test_presets_and_overrides() -> None:
     assert parse_args(["--preset=maze-100"]).arms == ["informed", "informed-ext", "blindfolded"]
     with pytest.raises(SystemExit, match="maze-quick"):
         parse_args(["--preset=nope"])
+    assert (cfg.policy.history, cfg.policy.hidden_dim, cfg.policy.optimizer_lr, cfg.policy.device) == (8, 128, 1e-3,
+                                                                                                        "cpu")
+
+
+def test_any_policy_field_reaches_lerobot_train_unnamed_by_the_experiment() -> None:
+    """The experiment nests the policy's own config: an option it never names is passed on as set, and only
+    what differs from the policy's defaults (plus device and push_to_hub) is."""
+    from lerobot_blindfold.experiments.run import policy_flags
+
+    cfg = parse_args(["--preset=maze-tiny", "--policy.gru_layers=2", "--policy.discrete_action_selection=argmax",
+                      "--policy.lr_decay_steps=[10,20]"])
+    flags = policy_flags(cfg.policy)
+    for flag in ("--policy.gru_layers=2", "--policy.discrete_action_selection=argmax",
+                 "--policy.lr_decay_steps=[10,20]", "--policy.history=4", "--policy.device=cpu",
+                 "--policy.push_to_hub=false"):
+        assert flag in flags, flags
+    assert not any(f.startswith(("--policy.rollout_memory=", "--policy.min_log_std=")) for f in flags)  # defaults
+    with pytest.raises(SystemExit, match=r"history=0 must be a positive integer"):
+        parse_args(["--preset=maze-tiny", "--policy.history=0"])  # the policy's own check, before anything runs
 
 
 @pytest.mark.parametrize(
@@ -223,23 +249,31 @@ def test_epochs_to_steps_and_checkpoint_selection() -> None:
 
 def test_comparison_statistics() -> None:
     c = compare([True] * 20 + [False] * 80, [True] * 60 + [False] * 40)
-    assert np.isclose(c["diff"], 4.0) and c["ci95"][0] > 0 and c["p_value"] < 1e-6
+    assert np.isclose(c.diff, 4.0) and c.ci95[0] > 0 and c.p_value < 1e-6
     same = compare([True, False] * 50, [False, True] * 50)
-    assert same["diff"] == 0 and same["p_value"] == 1.0
+    assert same.diff == 0 and same.p_value == 1.0
 
 
 @pytest.mark.parametrize(("key", "values"), [("radius", [1.5, 0.25, 0.08]), ("noise", [100, 170, 200])])
 def test_blindfold_strength_plot(tmp_path, key, values) -> None:
     from lerobot_blindfold.experiments.report import plot_sweep, score_kind
+    from lerobot_blindfold.experiments.results import ArmResult, Results, TrainingCurve
 
     unseen = "unseen_shapes" if key == "noise" else "unseen_levels"
-    arms = {"informed": {"radius": None, "noise": None, "final": {unseen: (3.0, 0.5)},
-                         "exploration": {"steps": (14.0, 5.0)}, "demo_success": 1.0}}
-    for i, v in enumerate(values):
-        arms[f"arm{i}"] = {"radius": v if key == "radius" else None, "noise": v if key == "noise" else None,
-                           "final": {unseen: (4.0 + i, 0.3)}, "exploration": {"steps": (20.0 + 10 * i, 8.0)},
-                           "demo_success": 1.0 - 0.1 * i}
-    results = {"suites": ["train", unseen], "score": score_kind("peg" if key == "noise" else "maze"), "arms": arms}
+
+    def arm(value, score, steps, success):
+        return ArmResult(expert="blindfolded", radius=value if key == "radius" else None,
+                         noise=value if key == "noise" else None, dataset="", demonstrations=1, demo_success=success,
+                         exploration={"steps": (steps, 5.0)}, train_steps=1, final_step=1, selected_steps=[1],
+                         final_scores={}, final={unseen: (score, 0.4)}, last={}, final_episode_successes={},
+                         final_per_shape={}, curves={}, training=TrainingCurve(), frames=1, curve_epochs=[])
+
+    arms = {"informed": arm(None, 3.0, 14.0, 1.0)}
+    arms.update({f"arm{i}": arm(v, 4.0 + i, 20.0 + 10 * i, 1.0 - 0.1 * i) for i, v in enumerate(values)})
+    results = Results(preset="t", output_dir="", config={"game": "peg" if key == "noise" else "maze"},
+                      suites=["train", unseen], score=score_kind("peg" if key == "noise" else "maze"), arms=arms,
+                      baselines={}, best_baseline=None, unseen_comparisons={}, unseen_vs_best_baseline={},
+                      timings_s={})
     plot_sweep(results, tmp_path / "sweep.png", key)
     with Image.open(tmp_path / "sweep.png") as im:
         assert im.size[0] > 400 and im.size[1] > 200

@@ -1,4 +1,5 @@
-"""The experiment's settings (``--<field>=...``) and its named presets (``--preset=NAME``).
+"""The experiment's settings (``--<field>=...``, the policy's as ``--policy.<field>=...``) and its named presets
+(``--preset=NAME``).
 
 An experiment compares *arms*: demonstration datasets recorded by one expert under one blindfold, each
 cloned by ``blindfolded_bc`` with identical training settings on several seeds, and evaluated on training
@@ -22,7 +23,7 @@ from dataclasses import dataclass, field
 
 from lerobot_blindfold.experiments.launch import LAUNCHERS, RayConfig
 from lerobot_blindfold.levels import LevelRange, check_disjoint
-from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import IMAGE_ENCODERS, ROLLOUT_MEMORIES
+from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
 
 
 @dataclass(frozen=True)
@@ -109,22 +110,10 @@ class ExperimentConfig:
     """"compact" (LeRobot's episodes, without policy compute on finished envs) or "lerobot" (its eval_policy_all)."""
     batch_size: int = 16
     """Training windows per batch."""
-    history: int = 16
-    """Window length (GRU unroll) in steps."""
-    hidden_dim: int = 128
-    """GRU hidden size (the paper: 1024 maze)."""
-    impala_channels: list[int] = field(default_factory=lambda: [16, 32, 32])
-    """IMPALA stage channels (the paper: 16, 32, 32)."""
-    lr: float = 5e-4
-    """Adam learning rate (the paper: 1e-5 with far more steps)."""
-    image_encoder: str = "auto"
-    """'impala', 'resnet10' or 'auto' (impala for frames under 96 px, the games; resnet10 for peg's cameras)."""
-    resnet_pretrained_path: str | None = None
-    """Peg: a local ResNet-10 weights file for the camera encoder (never downloaded); None: train from scratch."""
-    freeze_image_encoder: bool = False
-    """Peg: keep the camera encoder's weights fixed (the paper: a frozen pretrained ResNet-10)."""
-    rollout_memory: str = "episode"
-    """'episode' carries the GRU state through an episode; 'window' re-runs the last `history` steps."""
+    policy: BlindfoldedBCConfig = field(default_factory=lambda: BlindfoldedBCConfig(device="cpu", push_to_hub=False))
+    """The policy every arm trains: any field of ``blindfolded_bc`` as ``--policy.<field>=...`` (e.g.
+    ``--policy.history=8 --policy.hidden_dim=128 --policy.optimizer_lr=1e-3``); lerobot-train gets each field set
+    differently from the policy's defaults. ``--policy.device`` (default cpu) also runs the evaluation."""
     eval_episodes: int = 50
     """Episodes per suite and checkpoint, each its own level; for peg, per shape (the paper: 24)."""
     eval_batch_size: int = 50
@@ -133,8 +122,6 @@ class ExperimentConfig:
     """lerobot-eval's start seed: episode k plays level lo + (eval_seed + k) % (hi - lo) of the suite."""
     num_workers: int = 0
     """DataLoader workers of lerobot-train."""
-    device: str = "cpu"
-    """Torch device for training and evaluation."""
     parallel: int = 2
     """Training/evaluation workers side by side, one core each (the local launcher; a local Ray's CPUs)."""
     train_launcher: str = "lerobot"
@@ -167,8 +154,7 @@ class ExperimentConfig:
             raise ValueError(f"arms {self.arms} repeat a name")
         if any(a.extended for a in self.arm_specs) and not any(a.name == "blindfolded" for a in self.arm_specs):
             raise ValueError("arm 'informed-ext' matches the 'blindfolded' arm's steps; add 'blindfolded' to --arms")
-        for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "history", "eval_episodes",
-                     "peg_max_steps"):
+        for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "eval_episodes", "peg_max_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
         if self.epochs is not None and not self.epochs > 0:
@@ -183,13 +169,11 @@ class ExperimentConfig:
                              "box, which is 'random'")
         if self.eval_loop not in EVAL_LOOPS:
             raise ValueError(f"eval_loop={self.eval_loop!r} is not valid; choose one of {list(EVAL_LOOPS)}")
-        for name, choices in (("image_encoder", IMAGE_ENCODERS), ("rollout_memory", ROLLOUT_MEMORIES)):
-            if getattr(self, name) not in choices:  # the policy's own choices, checked before anything runs
-                raise ValueError(f"{name}={getattr(self, name)!r} is not valid; choose one of {list(choices)}")
         if self.parallel < 1:
             raise ValueError(f"parallel={self.parallel} must be >= 1")
         if self.train_launcher not in TRAIN_LAUNCHERS:
-            raise ValueError(f"train_launcher={self.train_launcher!r} is not valid; choose one of {list(TRAIN_LAUNCHERS)}")
+            raise ValueError(f"train_launcher={self.train_launcher!r} is not valid; "
+                             f"choose one of {list(TRAIN_LAUNCHERS)}")
         if self.processes_per_run < 1 or self.batch_size % self.processes_per_run:
             raise ValueError(f"processes_per_run={self.processes_per_run} must be >= 1 and divide batch_size="
                              f"{self.batch_size} (each process takes an equal share of the global batch)")
@@ -219,13 +203,18 @@ def _peg_split(k: int) -> list[str]:
     return [f"--train_shapes={','.join(TRAIN_SHAPES[:k])}", "--unseen_shapes=rest"]
 
 
+# The network and learning rate of every 2-CPU-core preset (small IMPALA, GRU of 128, 8-step windows).
+CPU_POLICY = ["--policy.history=8", "--policy.hidden_dim=128", "--policy.impala_channels=[8,16,16]",
+              "--policy.optimizer_lr=1e-3"]
+
 # The paper's peg protocol (400 demonstrations per training shape and expert, 24 attempts per shape, a GRU of
 # 1024 over a ResNet-10 of both wrist cameras and an MLP of the state, Gaussian head): a GPU job. The paper's
 # batch of 1024 is of single transitions; ours are 32-step windows, so 64 of them hold 2048 transitions.
 PEG_PAPER = [
     "--game=peg", "--arms=[informed,blindfolded]", "--episodes_per_level=400", "--seeds=[0,1,2]",
-    "--steps=20000", "--eval_points=5", "--batch_size=64", "--history=32", "--hidden_dim=1024", "--lr=3e-4",
-    "--eval_episodes=24", "--eval_batch_size=24", "--device=cuda", "--num_workers=8",
+    "--steps=20000", "--eval_points=5", "--batch_size=64", "--policy.history=32", "--policy.hidden_dim=1024",
+    "--policy.optimizer_lr=3e-4", "--eval_episodes=24", "--eval_batch_size=24", "--policy.device=cuda",
+    "--num_workers=8",
 ]
 
 
@@ -235,52 +224,49 @@ PRESETS: dict[str, list[str]] = {
     "maze-quick": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
         "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=300", "--eval_points=2", "--batch_size=16",
-        "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=60",
-        "--eval_batch_size=60",
+        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
     # Competent clones on 2 CPU cores (about an hour): maze-quick's data and network, 2000 steps (the informed
     # clone reaches 10/10 on its training levels by then, the blindfolded one ~9/10), 5 seeds, 5 checkpoints.
     "maze-cpu": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
         "--episodes_per_level=4", "--seeds=[0,1,2,3,4]", "--steps=2000", "--eval_points=5", "--batch_size=16",
-        "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=60",
-        "--eval_batch_size=60",
+        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
     # Heist on 2 CPU cores (about 80 minutes): maze-cpu's network and steps on 100 levels with 2 demonstrations
     # each (informed ~40 steps per demonstration, blindfolded ~85: 4 and 2 epochs at 2000 steps).
     "heist-cpu": [
         "--game=heist", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
         "--episodes_per_level=2", "--seeds=[0,1,2,3,4]", "--steps=2000", "--eval_points=5", "--batch_size=16",
-        "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=60",
-        "--eval_batch_size=60",
+        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
     # A few minutes: the end-to-end test's preset.
     "maze-tiny": [
         "--game=maze", "--train_levels=0:12", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
         "--episodes_per_level=2", "--seeds=[0,1]", "--steps=30", "--eval_points=2", "--batch_size=4",
-        "--history=4", "--hidden_dim=16", "--impala_channels=[4,8,8]", "--lr=1e-3", "--eval_episodes=6",
-        "--eval_batch_size=6",
+        "--policy.history=4", "--policy.hidden_dim=16", "--policy.impala_channels=[4,8,8]",
+        "--policy.optimizer_lr=1e-3", "--eval_episodes=6", "--eval_batch_size=6",
     ],
     # The paper's protocol (200 levels, 20 demonstrations per level, 10 seeds, its hyperparameters, 40 epochs as
     # its Table 8): a GPU job.
     "maze-paper": [
         "--game=maze", "--train_levels=0:200", "--unseen_levels=250:max", "--arms=[informed,blindfolded]",
         "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--epochs=40", "--eval_points=10",
-        "--batch_size=256", "--history=32", "--hidden_dim=1024", "--lr=1e-5", "--eval_episodes=100",
-        "--device=cuda", "--num_workers=8",
+        "--batch_size=256", "--policy.history=32", "--policy.hidden_dim=1024", "--policy.optimizer_lr=1e-5",
+        "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
     ],
     "heist-paper": [
         "--game=heist", "--train_levels=0:200", "--unseen_levels=250:max", "--arms=[informed,blindfolded]",
         "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--epochs=40", "--eval_points=10",
-        "--batch_size=128", "--history=32", "--hidden_dim=1024", "--lr=1e-5", "--eval_episodes=100",
-        "--device=cuda", "--num_workers=8",
+        "--batch_size=128", "--policy.history=32", "--policy.hidden_dim=1024", "--policy.optimizer_lr=1e-5",
+        "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
     ],
     # 100 levels with the BC-ext arm (paper Table 8).
     "maze-100": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=250:max",
         "--arms=[informed,informed-ext,blindfolded]", "--episodes_per_level=20", "--seeds=[0,1,2,3,4]",
-        "--epochs=40", "--eval_points=8", "--batch_size=256", "--history=32", "--hidden_dim=1024",
-        "--lr=1e-5", "--eval_episodes=100", "--device=cuda", "--num_workers=8",
+        "--epochs=40", "--eval_points=8", "--batch_size=256", "--policy.history=32", "--policy.hidden_dim=1024",
+        "--policy.optimizer_lr=1e-5", "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
     ],
     # Peg: train on k shapes, test on the rest (paper Figs. 6 and 8).
     **{f"peg-k{k}": [*PEG_PAPER, *_peg_split(k)] for k in (2, 3, 4, 5)},
@@ -296,14 +282,16 @@ PRESETS: dict[str, list[str]] = {
     "peg-cpu": [
         "--game=peg", *_peg_split(2), "--image_size=64", "--peg_max_steps=150", "--arms=[informed,blindfolded]",
         "--episodes_per_level=50", "--seeds=[0,1,2,3,4]", "--steps=800", "--eval_points=5", "--batch_size=16",
-        "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=8",
+        *CPU_POLICY, "--eval_episodes=8",
         "--eval_batch_size=32",
     ],
     # A few minutes on a CPU: the peg end-to-end test's preset (small images, short episodes, few steps).
     "peg-tiny": [
-        "--game=peg", "--train_shapes=square", "--unseen_shapes=circle", "--image_size=64", "--image_encoder=resnet10",
-        "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]", "--steps=6", "--eval_points=1",
-        "--batch_size=2", "--history=4", "--hidden_dim=16", "--lr=1e-3", "--eval_episodes=2", "--eval_batch_size=2",
+        "--game=peg", "--train_shapes=square", "--unseen_shapes=circle", "--image_size=64",
+        "--policy.image_encoder=resnet10", "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]",
+        "--steps=6", "--eval_points=1",
+        "--batch_size=2", "--policy.history=4", "--policy.hidden_dim=16", "--policy.optimizer_lr=1e-3",
+        "--eval_episodes=2", "--eval_batch_size=2",
     ],
     # Beyond the paper: blindfold strength from none (a disc wider than the frame) to very small, with
     # maze-quick's settings per arm (about 45 minutes on 2 CPU cores).
@@ -311,7 +299,6 @@ PRESETS: dict[str, list[str]] = {
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max",
         "--arms=[informed,blindfolded@1.5,blindfolded@0.35,blindfolded@0.25,blindfolded@0.125,blindfolded@0.08]",
         "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=300", "--eval_points=2", "--batch_size=16",
-        "--history=8", "--hidden_dim=128", "--impala_channels=[8,16,16]", "--lr=1e-3", "--eval_episodes=60",
-        "--eval_batch_size=60",
+        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
 }

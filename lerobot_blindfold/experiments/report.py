@@ -12,20 +12,20 @@ import draccus
 import numpy as np
 
 from lerobot_blindfold.experiments.config import ExperimentConfig
+from lerobot_blindfold.experiments.results import (
+    ArmResult,
+    BaselineResult,
+    Comparison,
+    Curve,
+    Results,
+    ScoreKind,
+    TrainingCurve,
+)
 from lerobot_blindfold.metrics import dataset_metrics
 
-def score_kind(game: str) -> dict[str, Any]:
-    """What a suite's score is: Procgen's mean return for the games (10 per success), success in % for peg.
-    ``key`` and ``factor`` read it off an evaluation; ``per_success`` is what one success is worth."""
-    if game == "peg":
-        return {"key": "success", "factor": 100.0, "per_success": 100.0, "max": 100.0,
-                "label": "success rate (%)", "unit": "percentage points"}
-    return {"key": "score", "factor": 1.0, "per_success": 10.0, "max": 10.0,
-            "label": "score (10 x success rate)", "unit": "points"}
-
-
-def _score(suite_result: dict[str, Any], kind: dict[str, Any]) -> float:
-    return kind["factor"] * float(suite_result[kind["key"]])
+def score_kind(game: str) -> ScoreKind:
+    """What a suite's score is (``results.ScoreKind``)."""
+    return ScoreKind.of(game)
 
 
 def _mean_per_shape(results: list[dict[str, Any]]) -> dict[str, float]:
@@ -37,7 +37,7 @@ def _mean_std(xs: list[float]) -> tuple[float, float]:
     return (float(np.mean(xs)), float(np.std(xs))) if xs else (float("nan"), float("nan"))
 
 
-def compare(a: list[bool], b: list[bool], scale: float = 10.0) -> dict[str, float]:
+def compare(a: list[bool], b: list[bool], scale: float = 10.0) -> Comparison:
     """Score difference b - a (score = scale x success) pooled over every evaluated episode, with a 95% interval
     and a two-sided p-value of the two-proportion z-test."""
     n1, n2 = len(a), len(b)
@@ -46,18 +46,14 @@ def compare(a: list[bool], b: list[bool], scale: float = 10.0) -> dict[str, floa
     pooled = (sum(a) + sum(b)) / (n1 + n2)
     se0 = math.sqrt(pooled * (1 - pooled) * (1 / n1 + 1 / n2))
     z = (p2 - p1) / se0 if se0 > 0 else 0.0
-    return {
-        "diff": scale * (p2 - p1),
-        "ci95": (scale * (p2 - p1 - 1.96 * se), scale * (p2 - p1 + 1.96 * se)),
-        "p_value": math.erfc(abs(z) / math.sqrt(2)),
-        "n": (n1, n2),
-    }
+    return Comparison(diff=scale * (p2 - p1), ci95=(scale * (p2 - p1 - 1.96 * se), scale * (p2 - p1 + 1.96 * se)),
+                      p_value=math.erfc(abs(z) / math.sqrt(2)), n=(n1, n2))
 
 
-def select_checkpoint(per_step: dict[int, Any], train_suite: str, kind: dict[str, Any]) -> int:
+def select_checkpoint(per_step: dict[int, Any], train_suite: str, kind: ScoreKind) -> int:
     """The step of a run's checkpoint reported as final: its best on the training suite (the paper's early
     stopping on training performance; ties go to the later step). Unseen scores are never read."""
-    return max(per_step, key=lambda step: (_score(per_step[step][train_suite], kind), step))
+    return max(per_step, key=lambda step: (kind.read(per_step[step][train_suite]), step))
 
 
 def write_report(
@@ -68,93 +64,37 @@ def write_report(
     timings: dict[str, float],
     baselines: dict[str, dict[int, Any]] | None = None,
     steps: dict[str, int] | None = None,
-) -> dict[str, Any]:
+) -> Results:
+    """``results.json``, ``results.md`` and the plots of a finished experiment; prints the table."""
     suites, kind = cfg.suites, score_kind(cfg.game)
     train_suite, unseen = suites
-    arms: dict[str, Any] = {}
-    for arm in cfg.arm_specs:
-        runs = evals.get(arm.name, {})
-        all_steps = sorted({s for per_seed in runs.values() for s in per_seed})
-        demos = dataset_metrics(roots[arm.name])
-        frames = json.loads((roots[arm.name] / "meta" / "info.json").read_text())["total_frames"]
-        curves = {
-            suite: {
-                "steps": all_steps,
-                "mean": [_mean_std([_score(runs[sd][s][suite], kind) for sd in runs if s in runs[sd]])[0]
-                         for s in all_steps],
-                "std": [_mean_std([_score(runs[sd][s][suite], kind) for sd in runs if s in runs[sd]])[1]
-                        for s in all_steps],
-            }
-            for suite in suites
-        }
-        selected = {sd: select_checkpoint(runs[sd], train_suite, kind) for sd in sorted(runs)}
-        chosen = {sd: runs[sd][step] for sd, step in selected.items()}
-        final = {suite: [_score(chosen[sd][suite], kind) for sd in sorted(chosen)] for suite in suites}
-        last = {suite: [_score(runs[sd][max(runs[sd])][suite], kind) for sd in sorted(runs)] for suite in suites}
-        final_episodes = {suite: [x for sd in sorted(chosen) for x in chosen[sd][suite]["successes"]]
-                          for suite in suites}
-        per_shape = {  # peg: final success per shape, mean over seeds
-            suite: _mean_per_shape([chosen[sd][suite] for sd in sorted(chosen)]) for suite in suites
-        } if cfg.game == "peg" else {}
-        arms[arm.name] = {
-            "expert": arm.expert,
-            "radius": arm.radius,
-            "noise": arm.noise,
-            "dataset": str(roots[arm.name]),
-            "demonstrations": demos["episodes"],
-            "demo_success": demos["success"],
-            "exploration": demos["summary"],
-            "train_steps": (steps or {}).get(arm.name, max(all_steps) if all_steps else None),
-            "final_step": max(all_steps) if all_steps else None,
-            "selected_steps": [selected[sd] for sd in sorted(selected)],
-            "final_scores": final,
-            "final": {suite: _mean_std(final[suite]) for suite in suites},
-            "last": {suite: _mean_std(last[suite]) for suite in suites},
-            "final_episode_successes": final_episodes,
-            "final_per_shape": per_shape,
-            "curves": curves,
-            "training": training_curves(out / "runs" / roots[arm.name].name, sorted(runs)),
-            "frames": frames,
-            "curve_epochs": [s * cfg.batch_size / frames for s in all_steps],
-        }
+    arms = {arm.name: _arm_result(cfg, arm, out, roots[arm.name], evals.get(arm.name, {}), kind, steps)
+            for arm in cfg.arm_specs}
     base = {}
     for name, per_seed in (baselines or {}).items():
-        base[name] = {
-            "scores": {suite: [_score(per_seed[sd][suite], kind) for sd in sorted(per_seed)] for suite in suites},
-            "final": {suite: _mean_std([_score(per_seed[sd][suite], kind) for sd in sorted(per_seed)])
-                      for suite in suites},
-            "episode_successes": {suite: [x for sd in sorted(per_seed) for x in per_seed[sd][suite]["successes"]]
-                                  for suite in suites},
-        }
+        seeds = sorted(per_seed)
+        scores = {suite: [kind.read(per_seed[sd][suite]) for sd in seeds] for suite in suites}
+        base[name] = BaselineResult(
+            scores=scores, final={suite: _mean_std(scores[suite]) for suite in suites},
+            episode_successes={suite: [x for sd in seeds for x in per_seed[sd][suite]["successes"]] for suite in suites},
+        )
     # The best baseline is chosen on the training suite, like everything else; it is untrained, so both suites
     # estimate the same thing.
-    best = max(base, key=lambda n: base[n]["final"][train_suite][0]) if base else None
+    best = max(base, key=lambda n: base[n].final[train_suite][0]) if base else None
     comparisons, versus_baseline = {}, {}
     for name, data in arms.items():
         if name != "informed" and "informed" in arms:
             comparisons[f"{name} - informed"] = compare(
-                arms["informed"]["final_episode_successes"][unseen], data["final_episode_successes"][unseen],
-                kind["per_success"],
-            )
+                arms["informed"].final_episode_successes[unseen], data.final_episode_successes[unseen],
+                kind.per_success)
         if best is not None:
-            c = compare(base[best]["episode_successes"][unseen], data["final_episode_successes"][unseen],
-                        kind["per_success"])
-            c["above"] = bool(c["diff"] > 0 and c["p_value"] < 0.05)
+            c = compare(base[best].episode_successes[unseen], data.final_episode_successes[unseen], kind.per_success)
+            c.above = bool(c.diff > 0 and c.p_value < 0.05)
             versus_baseline[f"{name} - {best}"] = c
-    results = {
-        "preset": cfg.preset,
-        "output_dir": str(out),
-        "config": draccus.encode(cfg),
-        "suites": list(suites),
-        "score": kind,
-        "arms": arms,
-        "baselines": base,
-        "best_baseline": best,
-        "unseen_comparisons": comparisons,
-        "unseen_vs_best_baseline": versus_baseline,
-        "timings_s": timings,
-    }
-    (out / "results.json").write_text(json.dumps(results, indent=1))
+    results = Results(preset=cfg.preset, output_dir=str(out), config=draccus.encode(cfg), suites=list(suites),
+                      score=kind, arms=arms, baselines=base, best_baseline=best, unseen_comparisons=comparisons,
+                      unseen_vs_best_baseline=versus_baseline, timings_s=timings)
+    (out / "results.json").write_text(json.dumps(results.to_json(), indent=1))
     table = markdown(results)
     (out / "results.md").write_text(table + "\n")
     plot_scores(results, out / "scores.png")
@@ -168,10 +108,47 @@ def write_report(
     return results
 
 
+def _arm_result(cfg: ExperimentConfig, arm: Any, out: Path, root: Path, runs: dict[int, dict[int, Any]],
+                kind: ScoreKind, steps: dict[str, int] | None) -> ArmResult:
+    suites, (train_suite, _) = cfg.suites, cfg.suites
+    all_steps = sorted({s for per_seed in runs.values() for s in per_seed})
+    demos = dataset_metrics(root)
+    frames = json.loads((root / "meta" / "info.json").read_text())["total_frames"]
+
+    def at(step: int) -> dict[str, list[float]]:
+        return {suite: [kind.read(runs[sd][step][suite]) for sd in runs if step in runs[sd]] for suite in suites}
+
+    curves = {suite: Curve(steps=all_steps, mean=[_mean_std(at(s)[suite])[0] for s in all_steps],
+                           std=[_mean_std(at(s)[suite])[1] for s in all_steps]) for suite in suites}
+    seeds = sorted(runs)
+    selected = {sd: select_checkpoint(runs[sd], train_suite, kind) for sd in seeds}
+    chosen = {sd: runs[sd][step] for sd, step in selected.items()}
+    final = {suite: [kind.read(chosen[sd][suite]) for sd in seeds] for suite in suites}
+    last = {suite: [kind.read(runs[sd][max(runs[sd])][suite]) for sd in seeds] for suite in suites}
+    return ArmResult(
+        expert=arm.expert, radius=arm.radius, noise=arm.noise, dataset=str(root),
+        demonstrations=demos["episodes"], demo_success=demos["success"], exploration=demos["summary"],
+        train_steps=(steps or {}).get(arm.name, max(all_steps) if all_steps else None),
+        final_step=max(all_steps) if all_steps else None,
+        selected_steps=[selected[sd] for sd in seeds],
+        final_scores=final,
+        final={suite: _mean_std(final[suite]) for suite in suites},
+        last={suite: _mean_std(last[suite]) for suite in suites},
+        final_episode_successes={suite: [x for sd in seeds for x in chosen[sd][suite]["successes"]]
+                                 for suite in suites},
+        final_per_shape={suite: _mean_per_shape([chosen[sd][suite] for sd in seeds]) for suite in suites}
+        if cfg.game == "peg" else {},
+        curves=curves,
+        training=training_curves(out / "runs" / root.name, seeds),
+        frames=frames,
+        curve_epochs=[s * cfg.batch_size / frames for s in all_steps],
+    )
+
+
 _LOG_LINE = re.compile(r"\bloss:([-\d.e]+).*?\b(accuracy|action_mse):([-\d.e]+)")
 
 
-def training_curves(runs_dir: Path, seeds: list[int]) -> dict[str, Any]:
+def training_curves(runs_dir: Path, seeds: list[int]) -> TrainingCurve:
     """Training loss and accuracy (categorical head; action MSE for the Gaussian one) from lerobot-train's logs,
     mean over seeds, at each logged step (the experiment logs every ``save_freq // 2`` steps)."""
     per_seed = []
@@ -184,54 +161,54 @@ def training_curves(runs_dir: Path, seeds: list[int]) -> dict[str, Any]:
         rows = [m.groups() for m in _LOG_LINE.finditer(log.read_text().replace("\r", "\n"))]
         per_seed.append([(freq * (i + 1), float(loss), metric, float(value)) for i, (loss, metric, value) in enumerate(rows)])
     if not per_seed:
-        return {}
+        return TrainingCurve()
     n = min(len(r) for r in per_seed)
-    return {
-        "steps": [per_seed[0][i][0] for i in range(n)],
-        "loss": [float(np.mean([r[i][1] for r in per_seed])) for i in range(n)],
-        "metric": per_seed[0][0][2] if n else "accuracy",
-        "value": [float(np.mean([r[i][3] for r in per_seed])) for i in range(n)],
-    }
+    return TrainingCurve(
+        steps=[per_seed[0][i][0] for i in range(n)],
+        loss=[float(np.mean([r[i][1] for r in per_seed])) for i in range(n)],
+        metric=per_seed[0][0][2] if n else "accuracy",
+        value=[float(np.mean([r[i][3] for r in per_seed])) for i in range(n)],
+    )
 
 
-def plot_training(results: dict[str, Any], path: Path) -> None:
+def plot_training(results: Results, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    for i, (name, a) in enumerate(results["arms"].items()):
-        t = a.get("training") or {}
-        if not t.get("steps"):
+    for i, (name, a) in enumerate(results.arms.items()):
+        t = a.training
+        if not t.steps:
             continue
-        axes[0].plot(t["steps"], t["loss"], color=f"C{i}", label=name)
-        axes[1].plot(t["steps"], t["value"], color=f"C{i}", label=name)
-        axes[1].set_ylabel(t["metric"].replace("_", " ") + " (training windows)")
+        axes[0].plot(t.steps, t.loss, color=f"C{i}", label=name)
+        axes[1].plot(t.steps, t.value, color=f"C{i}", label=name)
+        axes[1].set_ylabel(t.metric.replace("_", " ") + " (training windows)")
     axes[0].set_ylabel("training loss (NLL)")
     for ax in axes:
         ax.set_xlabel("training step")
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=8)
-    fig.suptitle(f"{results['preset']}: lerobot-train's loss and accuracy, mean over seeds")
+    fig.suptitle(f"{results.preset}: lerobot-train's loss and accuracy, mean over seeds")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def markdown(results: dict[str, Any]) -> str:
-    cfg, (train, unseen), kind = results["config"], results["suites"], results["score"]
+def markdown(results: Results) -> str:
+    cfg, (train, unseen), kind = results.config, results.suites, results.score
     if cfg["game"] == "peg":
         from lerobot_blindfold.envs.peg_config import BlindfoldPegEnv
 
         env = BlindfoldPegEnv(train_shapes=cfg["train_shapes"], unseen_shapes=cfg["unseen_shapes"])
-        title = (f"## {results['preset']}: peg insertion, train shapes {', '.join(env.train_shape_list)}; "
+        title = (f"## {results.preset}: peg insertion, train shapes {', '.join(env.train_shape_list)}; "
                  f"unseen shapes {', '.join(env.unseen_shape_list)}")
         what = (f"Score = insertion success rate (%) {_training(cfg)}, mean ± std over "
                 f"{len(cfg['seeds'])} seeds, {cfg['eval_episodes']} attempts per shape and seed. Coverage = yaw "
                 f"travelled / 2 pi; entropy of the yaw histogram (20 bins).")
     else:
-        title = (f"## {results['preset']}: {cfg['game']} ({cfg['distribution_mode']}), train levels "
+        title = (f"## {results.preset}: {cfg['game']} ({cfg['distribution_mode']}), train levels "
                  f"{cfg['train_levels']}, unseen levels {cfg['unseen_levels']}")
         what = (f"Score = mean episode return (10 x success rate) {_training(cfg)}, mean ± std "
                 f"over {len(cfg['seeds'])} seeds, {cfg['eval_episodes']} episodes per suite and seed.")
@@ -240,25 +217,25 @@ def markdown(results: dict[str, Any]) -> str:
         "| arm | demos | expert success | demo steps | coverage | entropy (bits) | train score | unseen score |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
-    for name, a in results["arms"].items():
-        ex = a["exploration"]
-        tr, un = a["final"][train], a["final"][unseen]
+    for name, a in results.arms.items():
+        ex = a.exploration
+        tr, un = a.final[train], a.final[unseen]
         lines.append(
-            f"| {name} | {a['demonstrations']} | {a['demo_success']:.1%} | {ex['steps'][0]:.1f} ± {ex['steps'][1]:.1f} | "
+            f"| {name} | {a.demonstrations} | {a.demo_success:.1%} | {ex['steps'][0]:.1f} ± {ex['steps'][1]:.1f} | "
             f"{ex['coverage'][0]:.3f} | {ex['entropy'][0]:.2f} | {tr[0]:.2f} ± {tr[1]:.2f} | {un[0]:.2f} ± {un[1]:.2f} |"
         )
-    for name, b in results.get("baselines", {}).items():
-        tr, un = b["final"][train], b["final"][unseen]
+    for name, b in results.baselines.items():
+        tr, un = b.final[train], b.final[unseen]
         lines.append(f"| {name} (baseline, untrained) | | | | | | {tr[0]:.2f} ± {tr[1]:.2f} | {un[0]:.2f} ± {un[1]:.2f} |")
     lines += _per_shape_table(results)
     lines += ["", "Selected checkpoints (best on the training suite, per seed): " + "; ".join(
-        f"{name} {a['selected_steps']} of {a['train_steps']}" for name, a in results["arms"].items()) + "."]
+        f"{name} {a.selected_steps} of {a.train_steps}" for name, a in results.arms.items()) + "."]
     where = unseen.replace("_", " ")
-    for name, c in {**results["unseen_comparisons"], **results.get("unseen_vs_best_baseline", {})}.items():
+    for name, c in {**results.unseen_comparisons, **results.unseen_vs_best_baseline}.items():
         lines += ["", f"{where.capitalize()}, {name}: {_difference(c, kind)}"]
-        if "above" in c and not c["above"]:
+        if c.above is False:
             clone = name.split(" - ")[0]
-            lines[-1] += (f" **The {clone} clone is not above the best baseline ({results['best_baseline']}) on "
+            lines[-1] += (f" **The {clone} clone is not above the best baseline ({results.best_baseline}) on "
                           f"{where}.**")
     return "\n".join(lines)
 
@@ -269,73 +246,73 @@ def _training(cfg: dict[str, Any]) -> str:
     return f"after up to {cfg['steps']} training steps (checkpoint chosen on the training suite)"
 
 
-def _difference(c: dict[str, Any], kind: dict[str, Any]) -> str:
-    return (f"{c['diff']:+.2f} {kind['unit']} (95% CI {c['ci95'][0]:+.2f} to {c['ci95'][1]:+.2f}, two-proportion "
-            f"z-test p = {c['p_value']:.3g}, {c['n'][0]} vs {c['n'][1]} episodes).")
+def _difference(c: Comparison, kind: ScoreKind) -> str:
+    return (f"{c.diff:+.2f} {kind.unit} (95% CI {c.ci95[0]:+.2f} to {c.ci95[1]:+.2f}, two-proportion "
+            f"z-test p = {c.p_value:.3g}, {c.n[0]} vs {c.n[1]} episodes).")
 
 
-def _per_shape_table(results: dict[str, Any]) -> list[str]:
+def _per_shape_table(results: Results) -> list[str]:
     """Peg: final success per shape and arm (the paper's per-shape bars, Figs. 6 and 8); nothing for the games."""
-    train, unseen = results["suites"]
-    first = next(iter(results["arms"].values()))["final_per_shape"]
+    train, unseen = results.suites
+    first = next(iter(results.arms.values())).final_per_shape
     if not first:
         return []
     columns = [(suite, shape) for suite in (train, unseen) for shape in first.get(suite, {})]
     lines = ["", "Success per shape (%, mean over seeds; * = unseen shape):", "",
              "| arm | " + " | ".join(shape + ("*" if suite == unseen else "") for suite, shape in columns) + " |",
              "| --- |" + " ---: |" * len(columns)]
-    for name, a in results["arms"].items():
-        lines.append(f"| {name} | " + " | ".join(f"{100 * a['final_per_shape'][suite][shape]:.0f}"
+    for name, a in results.arms.items():
+        lines.append(f"| {name} | " + " | ".join(f"{100 * a.final_per_shape[suite][shape]:.0f}"
                                                  for suite, shape in columns) + " |")
     return lines
 
 
-def plot_scores(results: dict[str, Any], path: Path) -> None:
+def plot_scores(results: Results, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    kind = results["score"]
+    kind = results.score
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
-    for ax, suite in zip(axes, results["suites"], strict=True):
-        by_epoch = results["config"].get("epochs") is not None
-        for i, (name, a) in enumerate(results["arms"].items()):
-            c = a["curves"][suite]
-            mean, std = np.array(c["mean"]), np.array(c["std"])
-            x = a["curve_epochs"] if by_epoch else c["steps"]
+    for ax, suite in zip(axes, results.suites, strict=True):
+        by_epoch = results.config.get("epochs") is not None
+        for i, (name, a) in enumerate(results.arms.items()):
+            c = a.curves[suite]
+            mean, std = np.array(c.mean), np.array(c.std)
+            x = a.curve_epochs if by_epoch else c.steps
             ax.plot(x, mean, marker="o", label=name, color=f"C{i}")
             ax.fill_between(x, mean - std, mean + std, alpha=0.2, color=f"C{i}")
-        for j, (name, b) in enumerate(results.get("baselines", {}).items()):
-            ax.axhline(b["final"][suite][0], ls="--", lw=1.2, color=f"C{len(results['arms']) + j}",
+        for j, (name, b) in enumerate(results.baselines.items()):
+            ax.axhline(b.final[suite][0], ls="--", lw=1.2, color=f"C{len(results.arms) + j}",
                        label=f"{name} (baseline)")
         ax.set_title(suite.replace("_", " "))
         ax.set_xlabel("epoch (passes over the arm's demonstrations)" if by_epoch else "training step")
-        ax.set_ylim(0, kind["max"])
+        ax.set_ylim(0, kind.max)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel(kind["label"])
+    axes[0].set_ylabel(kind.label)
     axes[1].legend(fontsize=8)
-    fig.suptitle(f"{results['preset']}: behavioural cloning of informed vs blindfolded experts")
+    fig.suptitle(f"{results.preset}: behavioural cloning of informed vs blindfolded experts")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def plot_exploration(results: dict[str, Any], path: Path) -> None:
+def plot_exploration(results: Results, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = list(results["arms"])
-    peg = results["config"]["game"] == "peg"
+    names = list(results.arms)
+    peg = results.config["game"] == "peg"
     keys = [("steps", "steps per demonstration"),
             ("coverage", "yaw travelled / 2 pi" if peg else "map coverage"),
             ("entropy", "yaw-histogram entropy (bits)" if peg else "visitation entropy (bits)")]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     for ax, (key, title) in zip(axes, keys, strict=True):
-        mean = [results["arms"][n]["exploration"][key][0] for n in names]
-        std = [results["arms"][n]["exploration"][key][1] for n in names]
+        mean = [results.arms[n].exploration[key][0] for n in names]
+        std = [results.arms[n].exploration[key][1] for n in names]
         below = [min(m, sd) for m, sd in zip(mean, std, strict=True)]  # no bar reaches below zero
         ax.bar(names, mean, yerr=[below, std], capsize=4, color=[f"C{i}" for i in range(len(names))])
         ax.set_title(title)
@@ -346,7 +323,7 @@ def plot_exploration(results: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def plot_sweep(results: dict[str, Any], path: Path, key: str) -> None:
+def plot_sweep(results: Results, path: Path, key: str) -> None:
     """Blindfold strength (``key``: "radius" of the local view, or "noise" P) against the clone's unseen score,
     with the expert's steps and success rate."""
     import matplotlib
@@ -354,28 +331,28 @@ def plot_sweep(results: dict[str, Any], path: Path, key: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    unseen, kind = results["suites"][1], results["score"]
-    pts = sorted((a[key], name) for name, a in results["arms"].items() if a[key] is not None)
+    unseen, kind = results.unseen_suite, results.score
+    pts = sorted((getattr(a, key), name) for name, a in results.arms.items() if getattr(a, key) is not None)
     xs = [x for x, _ in pts]
-    arms = [results["arms"][n] for _, n in pts]
+    arms = [results.arms[n] for _, n in pts]
     fig, ax1 = plt.subplots(figsize=(7, 4))
-    ax1.errorbar(xs, [a["final"][unseen][0] for a in arms], yerr=[a["final"][unseen][1] for a in arms],
+    ax1.errorbar(xs, [a.final[unseen][0] for a in arms], yerr=[a.final[unseen][1] for a in arms],
                  marker="o", color="C0", label="unseen score")
-    if "informed" in results["arms"]:
-        ax1.axhline(results["arms"]["informed"]["final"][unseen][0], color="C0", ls="--",
+    if "informed" in results.arms:
+        ax1.axhline(results.arms["informed"].final[unseen][0], color="C0", ls="--",
                     label="informed expert's clone")
     if key == "radius":
         ax1.set_xscale("log")
         ax1.set_xlabel("blindfold radius (fraction of the frame width; larger = weaker blindfold)")
     else:
         ax1.set_xlabel("noise blindfold P (per-pixel noise U[0, P] over the hole mask; larger = stronger)")
-    ax1.set_ylabel(f"cloned policy's unseen {kind['label']}")
+    ax1.set_ylabel(f"cloned policy's unseen {kind.label}")
     ax2 = ax1.twinx()
-    ax2.plot(xs, [a["exploration"]["steps"][0] for a in arms], marker="s", color="C1", label="expert steps")
+    ax2.plot(xs, [a.exploration["steps"][0] for a in arms], marker="s", color="C1", label="expert steps")
     ax2.set_ylabel("expert steps per demonstration", color="C1")
     ax2.margins(y=0.15)  # room for the success labels above the points
     for x, a in zip(xs, arms, strict=True):
-        ax2.annotate(f"{a['demo_success']:.0%}", (x, a["exploration"]["steps"][0]), textcoords="offset points",
+        ax2.annotate(f"{a.demo_success:.0%}", (x, a.exploration["steps"][0]), textcoords="offset points",
                      xytext=(0, 6), ha="center", fontsize=8, color="C1")
     ax1.legend(loc="lower left" if key == "radius" else "upper left")
     fig.suptitle("blindfold strength (labels: expert success rate)")

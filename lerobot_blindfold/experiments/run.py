@@ -32,10 +32,17 @@ from lerobot_blindfold.envs.configs import BlindfoldHeistEnv, BlindfoldMazeEnv, 
 from lerobot_blindfold.experiments.config import PRESETS, Arm, ExperimentConfig
 from lerobot_blindfold.experiments.launch import Job, child_preexec, run_jobs
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
+from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
 from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
 
 log = logging.getLogger("lerobot_blindfold.experiment")
+
+
+# Before any preset: the experiment trains on the CPU unless told otherwise, and never pushes to the Hub.
+# (draccus rebuilds the nested policy from its class defaults once any --policy.* flag is given, so these are
+# flags rather than the field's default.)
+BASE_FLAGS = ["--policy.device=cpu", "--policy.push_to_hub=false"]
 
 
 def parse_args(argv: list[str]) -> ExperimentConfig:
@@ -47,7 +54,7 @@ def parse_args(argv: list[str]) -> ExperimentConfig:
     if preset not in PRESETS:
         raise SystemExit(f"error: --preset={preset!r} is not valid; choose one of {sorted(PRESETS)}")
     try:
-        return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *PRESETS[preset], *argv])
+        return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *BASE_FLAGS, *PRESETS[preset], *argv])
     except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
         if isinstance(err.__cause__, ValueError):
             raise SystemExit(f"error: {err.__cause__}") from None
@@ -126,13 +133,7 @@ class Experiment:
         cmd = [
             *launch,
             f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
-            "--policy.type=blindfolded_bc", f"--policy.device={c.device}", "--policy.push_to_hub=false",
-            f"--policy.history={c.history}", f"--policy.hidden_dim={c.hidden_dim}",
-            f"--policy.impala_channels=[{','.join(map(str, c.impala_channels))}]",
-            f"--policy.optimizer_lr={c.lr}", f"--policy.rollout_memory={c.rollout_memory}",
-            f"--policy.image_encoder={c.image_encoder}",
-            f"--policy.freeze_image_encoder={str(c.freeze_image_encoder).lower()}",
-            *([f"--policy.resnet_pretrained_path={c.resnet_pretrained_path}"] if c.resnet_pretrained_path else []),
+            "--policy.type=blindfolded_bc", *policy_flags(c.policy),
             f"--batch_size={c.batch_size // c.processes_per_run}", f"--steps={steps}", f"--save_freq={self.save_freq(steps)}",
             f"--log_freq={max(1, self.save_freq(steps) // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
             "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={run}",
@@ -171,7 +172,7 @@ class Experiment:
                 *[str(x) for pair in todo for x in pair],
                 f"--env-json={json.dumps(env_fields(self.env_config()))}",
                 f"--episodes={c.eval_episodes}", f"--batch-size={c.eval_batch_size}", f"--seed={c.eval_seed}",
-                f"--device={c.device}", f"--loop={c.eval_loop}",
+                f"--device={c.policy.device}", f"--loop={c.eval_loop}",
             ]
             log_path = todo[0][1].with_suffix(".log")
             log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -223,9 +224,9 @@ class Experiment:
         path = self.out / "config.json"
         if not path.exists():
             return
-        old, new = json.loads(path.read_text()), draccus.encode(self.cfg)
+        old, new = _flat(json.loads(path.read_text())), _flat(draccus.encode(self.cfg))
         for key in sorted(set(old) | set(new)):
-            if key not in RESUMABLE_FIELDS and old.get(key) != new.get(key):
+            if key.split(".")[0] not in RESUMABLE_FIELDS and old.get(key) != new.get(key):
                 raise ValueError(
                     f"cannot resume {self.out}: --{key}={new.get(key)!r} here but {old.get(key)!r} in its "
                     "config.json (its datasets, checkpoints or evaluations were made with that); rerun with the "
@@ -257,13 +258,44 @@ class Experiment:
             evals[a.name] = {seed: results[("run", a.name, seed)] for seed in cfg.seeds}
         baselines = {kind: results[("baseline", kind)] for kind in cfg.baselines}
         steps = {arm.name: self.steps(roots[arm.name]) for arm in cfg.arm_specs}
-        return write_report(self.cfg, self.out, roots, evals, self.timings, baselines, steps)
+        return write_report(self.cfg, self.out, roots, evals, self.timings, baselines, steps).to_json()
 
 
 # Settings a rerun on the same output folder may change: they add stages or change how jobs run, never what a
 # cached stage holds (steps/epochs may grow: runs continue). Every other field must match the folder's config.json.
 RESUMABLE_FIELDS = {"preset", "output_dir", "parallel", "launcher", "ray", "train_launcher", "processes_per_run",
                     "seeds", "arms", "baselines", "steps", "epochs"}
+
+
+def _cli_value(value: Any) -> str:
+    """A draccus-encoded value as a LeRobot CLI value (YAML: lists in brackets, booleans lower case)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if value is None:
+        return "null"
+    if isinstance(value, (list, dict)):
+        return json.dumps(value, separators=(",", ":"))
+    return str(value)
+
+
+def policy_flags(policy: BlindfoldedBCConfig) -> list[str]:
+    """``--policy.<field>=<value>`` for every field set differently from blindfolded_bc's own defaults, plus the
+    device and push_to_hub: any policy option reaches lerobot-train without the experiment naming it."""
+    ours, default = draccus.encode(policy), draccus.encode(BlindfoldedBCConfig(device=policy.device))
+    keep = {"device", "push_to_hub"}
+    return [f"--policy.{key}={_cli_value(value)}" for key, value in ours.items()
+            if key != "type" and (key in keep or value != default.get(key))]
+
+
+def _flat(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested config dict with dotted keys (``policy.history``), so a refusal names the exact field."""
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, dict) and key not in ("normalization_mapping",):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def _free_port() -> int:

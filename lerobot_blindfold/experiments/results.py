@@ -1,0 +1,150 @@
+"""The experiment's results as small typed records; ``results.json`` is ``Results.to_json()``.
+
+Scores are per suite (``train_levels``/``unseen_levels``, or ``train_shapes``/``unseen_shapes`` for peg), so the
+per-suite fields are ``{suite: value}`` maps; ``(mean, std)`` pairs are over training seeds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+MeanStd = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ScoreKind:
+    """What a suite's score is: Procgen's mean return for the games (10 per success), success in % for peg."""
+
+    key: str  # the evaluation's field the score is read from ("score" or "success")
+    factor: float  # score = factor x that field
+    per_success: float  # what one success is worth
+    max: float
+    label: str
+    unit: str
+
+    @classmethod
+    def of(cls, game: str) -> ScoreKind:
+        if game == "peg":
+            return cls("success", 100.0, 100.0, 100.0, "success rate (%)", "percentage points")
+        return cls("score", 1.0, 10.0, 10.0, "score (10 x success rate)", "points")
+
+    def read(self, suite_result: dict[str, Any]) -> float:
+        """The score of one suite's evaluation."""
+        return self.factor * float(suite_result[self.key])
+
+
+@dataclass
+class Curve:
+    """Score against training step, mean and std over seeds."""
+
+    steps: list[int]
+    mean: list[float]
+    std: list[float]
+
+
+@dataclass
+class TrainingCurve:
+    """lerobot-train's logged loss and accuracy (or action MSE), mean over seeds."""
+
+    steps: list[int] = field(default_factory=list)
+    loss: list[float] = field(default_factory=list)
+    metric: str = "accuracy"
+    value: list[float] = field(default_factory=list)
+
+
+@dataclass
+class Comparison:
+    """Unseen score difference b - a pooled over every episode: 95% CI and the two-proportion z-test's p."""
+
+    diff: float
+    ci95: tuple[float, float]
+    p_value: float
+    n: tuple[int, int]
+    above: bool | None = None  # against the best baseline: significantly above it (p < 0.05)?
+
+
+@dataclass
+class ArmResult:
+    """One arm: its demonstrations and its clones over seeds, at the checkpoints chosen on the training suite."""
+
+    expert: str
+    radius: float | None
+    noise: int | None
+    dataset: str
+    demonstrations: int
+    demo_success: float
+    exploration: dict[str, MeanStd]  # steps, coverage, entropy of the demonstrations
+    train_steps: int | None
+    final_step: int | None
+    selected_steps: list[int]  # per seed: the checkpoint reported (best on the training suite)
+    final_scores: dict[str, list[float]]  # per suite: each seed's score at its selected checkpoint
+    final: dict[str, MeanStd]
+    last: dict[str, MeanStd]  # at the last checkpoint, for comparison
+    final_episode_successes: dict[str, list[bool]]
+    final_per_shape: dict[str, dict[str, float]]  # peg only
+    curves: dict[str, Curve]
+    training: TrainingCurve
+    frames: int
+    curve_epochs: list[float]
+
+
+@dataclass
+class BaselineResult:
+    """An untrained arm (random actions) on the clones' suites, levels and episodes, one stream per seed."""
+
+    scores: dict[str, list[float]]
+    final: dict[str, MeanStd]
+    episode_successes: dict[str, list[bool]]
+
+
+@dataclass
+class Results:
+    preset: str
+    output_dir: str
+    config: dict[str, Any]  # the experiment's config, draccus-encoded
+    suites: list[str]  # (training suite, unseen suite)
+    score: ScoreKind
+    arms: dict[str, ArmResult]
+    baselines: dict[str, BaselineResult]
+    best_baseline: str | None  # chosen on the training suite
+    unseen_comparisons: dict[str, Comparison]  # "<arm> - informed"
+    unseen_vs_best_baseline: dict[str, Comparison]  # "<arm> - <best baseline>"
+    timings_s: dict[str, float]
+
+    @property
+    def train_suite(self) -> str:
+        return self.suites[0]
+
+    @property
+    def unseen_suite(self) -> str:
+        return self.suites[1]
+
+    def to_json(self) -> dict[str, Any]:
+        out = asdict(self)
+        for group in ("unseen_comparisons", "unseen_vs_best_baseline"):
+            for c in out[group].values():
+                if c["above"] is None:
+                    del c["above"]
+        for arm in out["arms"].values():
+            if not arm["training"]["steps"]:
+                arm["training"] = {}
+        return out
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Results:
+        """Read back ``results.json``."""
+        def arm(a: dict[str, Any]) -> ArmResult:
+            a = {**a, "curves": {s: Curve(**c) for s, c in a["curves"].items()},
+                 "training": TrainingCurve(**(a.get("training") or {}))}
+            return ArmResult(**{f.name: a[f.name] for f in fields(ArmResult)})
+
+        return cls(
+            preset=data["preset"], output_dir=data["output_dir"], config=data["config"], suites=list(data["suites"]),
+            score=ScoreKind(**data["score"]), arms={n: arm(a) for n, a in data["arms"].items()},
+            baselines={n: BaselineResult(**b) for n, b in data.get("baselines", {}).items()},
+            best_baseline=data.get("best_baseline"),
+            unseen_comparisons={n: Comparison(**c) for n, c in data["unseen_comparisons"].items()},
+            unseen_vs_best_baseline={n: Comparison(**c) for n, c in data.get("unseen_vs_best_baseline", {}).items()},
+            timings_s=data.get("timings_s", {}),
+        )
