@@ -13,23 +13,8 @@ from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv, MazeEnv
 GAMES = ["Maze", "Heist"]
 
 
-def _heist_available() -> bool:
-    try:
-        import lerobot_blindfold.procgen.heist  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def _ids():
-    out = ["lerobot_blindfold/Maze-v0"]
-    out.append(
-        pytest.param(
-            "lerobot_blindfold/Heist-v0",
-            marks=pytest.mark.skipif(not _heist_available(), reason="heist core not built yet"),
-        )
-    )
-    return out
+    return ["lerobot_blindfold/Maze-v0", "lerobot_blindfold/Heist-v0"]
 
 
 @pytest.mark.parametrize("env_id", _ids())
@@ -180,7 +165,6 @@ def test_bad_actions_raise_clear_errors(action) -> None:
         env.step(action)
 
 
-@pytest.mark.skipif(not _heist_available(), reason="heist core not built yet")
 def test_heist_reduced_actions_and_timeout() -> None:
     env = HeistEnv(action_set="reduced")
     assert env.action_space.n == 8

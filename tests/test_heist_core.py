@@ -91,7 +91,7 @@ def _rollout(core: HeistCore, seeds: list[list[int]], actions: np.ndarray) -> li
         for i in np.flatnonzero(done):
             core.reset(np.array([i]), np.array([seeds[i][nxt[i] % len(seeds[i])]]))
             nxt[i] += 1
-        out.append((core.observe(), rew, goal, core._agent.copy(), core.cur_time.copy()))
+        out.append((core.observe(), rew, goal, core.agent_state(), core.cur_time.copy()))
     return out
 
 
@@ -215,7 +215,7 @@ def test_pure_python_fallback_matches_compiled():
         "h = hashlib.sha256(); rs = np.random.RandomState(1)\n"
         "for t in range(60):\n"
         "    c.step(rs.randint(0, 9, size=2))\n"
-        "    h.update(c.observe().tobytes()); h.update(c._agent.tobytes())\n"
+        "    h.update(c.observe().tobytes()); h.update(c.agent_state().tobytes())\n"
         "print(h.hexdigest())\n"
     )
     env = dict(os.environ)

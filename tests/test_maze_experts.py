@@ -104,7 +104,7 @@ def test_levels_differing_outside_the_view_give_the_same_actions_until_seen() ->
         a, b = MazeEnv(), MazeEnv()
         a.reset(options={"level_seed": level})
         b.reset(options={"level_seed": level})
-        grid = b.core._pgrid[0, 1:-1, 1:-1].copy()
+        grid = b.core.grid(0)
         gx, gy = b.goal_cell()
         candidates = _far_cells(b.core, grid, 4.0)
         if np.hypot(gx - b.agent_cell()[0], gy - b.agent_cell()[1]) <= 4.0 or not candidates:

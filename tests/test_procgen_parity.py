@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-import importlib.util
 import json
 from collections import Counter
 from pathlib import Path
@@ -36,13 +35,6 @@ LEVEL_TRACES = [
 MODULES = {"maze": "lerobot_blindfold.procgen.maze", "heist": "lerobot_blindfold.procgen.heist"}
 CORES = {"maze": "MazeCore", "heist": "HeistCore"}
 SHOWN = 12  # mismatches spelled out in a failure message
-
-
-def _require(module: str):
-    """Import ``module``; skip while the file does not exist (an import error once it does is a failure)."""
-    if importlib.util.find_spec(module) is None:
-        pytest.skip(f"{module} is not written yet")
-    return importlib.import_module(module)
 
 
 def _trace_name(game: str, mode: str, variant: str) -> str:
@@ -214,7 +206,7 @@ class FrameChecker:
 
 @pytest.mark.parametrize(("game", "mode", "variant"), LEVEL_TRACES, ids=lambda v: v or "main")
 def test_levels_match_procgen(game: str, mode: str, variant: str, request: pytest.FixtureRequest) -> None:
-    core_cls = getattr(_require(MODULES[game]), CORES[game])
+    core_cls = getattr(importlib.import_module(MODULES[game]), CORES[game])
     traces: Path = request.getfixturevalue("procgen_traces")
     name = _trace_name(game, mode, variant)
     path = traces / f"levels_{name}.npz"
@@ -271,8 +263,8 @@ def test_fixtures_cover_every_trace(request: pytest.FixtureRequest) -> None:
 
 @pytest.mark.parametrize(("game", "mode"), list(GOLDEN_VECTOR))
 def test_vector_env_golden_hash(game: str, mode: str, request: pytest.FixtureRequest) -> None:
-    _require(MODULES[game])
-    gym_env = _require("lerobot_blindfold.procgen.gym_env")
+    importlib.import_module(MODULES[game])
+    gym_env = importlib.import_module("lerobot_blindfold.procgen.gym_env")
     traces: Path = request.getfixturevalue("procgen_traces")
     d = dict(np.load(traces / f"vector_{game}_{mode}.npz"))
     setup = json.loads(str(d["meta"]))
@@ -308,8 +300,8 @@ def test_vector_env_golden_hash(game: str, mode: str, request: pytest.FixtureReq
 
 def test_level_seed_streams(request: pytest.FixtureRequest) -> None:
     """Every ``reset()`` of the vector env draws the next seed of each env's stream, as Procgen's resets do."""
-    _require(MODULES["maze"])
-    gym_env = _require("lerobot_blindfold.procgen.gym_env")
+    importlib.import_module(MODULES["maze"])
+    gym_env = importlib.import_module("lerobot_blindfold.procgen.gym_env")
     traces: Path = request.getfixturevalue("procgen_traces")
     d = np.load(traces / "seed_streams.npz")
     for k in range(int(d["count"])):

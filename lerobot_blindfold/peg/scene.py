@@ -23,6 +23,7 @@ import functools
 import importlib.util
 import os
 from dataclasses import dataclass, field
+from typing import Any
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (the package __init__ does it too)
@@ -46,6 +47,7 @@ WRIST_FOVY = 60.0
 # at z = 0.145): one on each side of the hand, looking at a point 30 mm beyond the peg tip.
 WRIST_MOUNTS = {"wrist_1": (0.07, 0.012, 0.06), "wrist_2": (-0.07, -0.012, 0.06)}
 _PINCH_Z = 0.145
+PEG_QUAT = [0.0, 1.0, 0.0, 0.0]  # peg frame in the gripper's: z up the peg (against the fingers), x along gripper x
 WRIST_LOOK_AT = (0.0, 0.0, _PINCH_Z + PEG_BELOW_TCP + 0.03)
 HIDDEN_GROUP = 5  # geoms of inactive shapes, and sites, live here (never drawn)
 VISIBLE_GROUP = 1
@@ -253,6 +255,43 @@ def _freeze_gripper(spec: mujoco.MjSpec) -> None:
         spec.delete(sensor)  # gym-hil's sensors name joints and sites of the old model
 
 
+def _add_shape(spec: mujoco.MjSpec, grip: mujoco.MjsBody, board: mujoco.MjsBody, name: str, clearance: float,
+               outline: np.ndarray) -> dict[str, Any]:
+    """One shape's peg (in the gripper, with its F/T site and sensors) and its board's collision pieces and
+    visual parts; returns the geom names by part."""
+    shape = get_shape(name)
+    hole = hole_outline(shape, clearance)
+    peg = grip.add_body(name=f"peg_{name}", pos=[0, 0, _PINCH_Z], quat=PEG_QUAT, gravcomp=1.0)
+    peg.add_site(name=f"ft_{name}", group=HIDDEN_GROUP)
+    peg_geoms = []
+    look = {"rgba": COLORS["peg"], "group": VISIBLE_GROUP, "density": PEG_DENSITY, **CONTACT}
+    if shape.cylinder_radius is not None:
+        half = (PEG_ABOVE_TCP + PEG_BELOW_TCP) / 2
+        g = peg.add_geom(name=f"peg_{name}_0", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                         size=[shape.cylinder_radius, half, 0], pos=[0, 0, PEG_ABOVE_TCP - half], **look)
+        peg_geoms.append(g.name)
+    for i, piece in enumerate(shape.pieces):
+        g = _add_mesh_geom(spec, peg, f"peg_{name}_{i}", prism_vertices(piece, -PEG_BELOW_TCP, PEG_ABOVE_TCP),
+                           None, **look)
+        peg_geoms.append(g.name)
+    spec.add_sensor(name=f"force_{name}", type=mujoco.mjtSensor.mjSENS_FORCE,
+                    objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"ft_{name}")
+    spec.add_sensor(name=f"torque_{name}", type=mujoco.mjtSensor.mjSENS_TORQUE,
+                    objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"ft_{name}")
+    pieces = []
+    for i, piece in enumerate(board_pieces(hole, outline)):
+        g = _add_mesh_geom(spec, board, f"board_{name}_{i}", prism_vertices(piece, 0.0, BOARD_HEIGHT), None,
+                           rgba=(0.3, 0.6, 0.9, 0.5), group=COLLISION_GROUP, **CONTACT)
+        pieces.append(g.name)
+    visuals = {}
+    for part, (verts, faces) in board_visual_meshes(hole, BOARD_HEIGHT, outline=outline).items():
+        rgba = COLORS["floor"] if part == "slot_floor" else COLORS["board"]
+        g = _add_mesh_geom(spec, board, f"{part}_{name}", verts, faces, rgba=rgba, group=VISIBLE_GROUP,
+                           contype=0, conaffinity=0)
+        visuals[part] = g.name
+    return {"peg": peg_geoms, "board": pieces, "visual": visuals}
+
+
 @functools.lru_cache(maxsize=8)
 def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int, board_kind: str) -> SceneModel:
     outline = board_outline(board_kind)
@@ -293,46 +332,13 @@ def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int, board_k
     board = world.add_body(name="board", mocap=True, pos=[HOLE_XY[0], HOLE_XY[1], 0.0])
 
     grip = spec.body("base")
-    peg_quat = [0.0, 1.0, 0.0, 0.0]  # peg frame: z up the peg (against the fingers), x along gripper x
-    grip.add_site(name="tcp", pos=[0, 0, _PINCH_Z], quat=peg_quat, group=HIDDEN_GROUP)
-    grip.add_site(name="peg_tip", pos=[0, 0, _PINCH_Z + PEG_BELOW_TCP], quat=peg_quat, group=HIDDEN_GROUP)
+    grip.add_site(name="tcp", pos=[0, 0, _PINCH_Z], quat=PEG_QUAT, group=HIDDEN_GROUP)
+    grip.add_site(name="peg_tip", pos=[0, 0, _PINCH_Z + PEG_BELOW_TCP], quat=PEG_QUAT, group=HIDDEN_GROUP)
     for cam, mount in WRIST_MOUNTS.items():
         grip.add_camera(name=cam, pos=list(mount), fovy=WRIST_FOVY,
                         quat=look_at_quat(np.array(mount), np.array(WRIST_LOOK_AT), _wrist_up(np.array(mount))))
 
-    shape_parts: dict[str, dict[str, list[str] | str]] = {}
-    for name in shapes:
-        shape = get_shape(name)
-        hole = hole_outline(shape, clearance)
-        peg = grip.add_body(name=f"peg_{name}", pos=[0, 0, _PINCH_Z], quat=peg_quat, gravcomp=1.0)
-        peg.add_site(name=f"ft_{name}", group=HIDDEN_GROUP)
-        peg_geoms = []
-        look = {"rgba": COLORS["peg"], "group": VISIBLE_GROUP, "density": PEG_DENSITY, **CONTACT}
-        if shape.cylinder_radius is not None:
-            half = (PEG_ABOVE_TCP + PEG_BELOW_TCP) / 2
-            g = peg.add_geom(name=f"peg_{name}_0", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                             size=[shape.cylinder_radius, half, 0], pos=[0, 0, PEG_ABOVE_TCP - half], **look)
-            peg_geoms.append(g.name)
-        for i, piece in enumerate(shape.pieces):
-            g = _add_mesh_geom(spec, peg, f"peg_{name}_{i}", prism_vertices(piece, -PEG_BELOW_TCP, PEG_ABOVE_TCP),
-                               None, **look)
-            peg_geoms.append(g.name)
-        spec.add_sensor(name=f"force_{name}", type=mujoco.mjtSensor.mjSENS_FORCE,
-                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"ft_{name}")
-        spec.add_sensor(name=f"torque_{name}", type=mujoco.mjtSensor.mjSENS_TORQUE,
-                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"ft_{name}")
-        pieces = []
-        for i, piece in enumerate(board_pieces(hole, outline)):
-            g = _add_mesh_geom(spec, board, f"board_{name}_{i}", prism_vertices(piece, 0.0, BOARD_HEIGHT), None,
-                               rgba=(0.3, 0.6, 0.9, 0.5), group=COLLISION_GROUP, **CONTACT)
-            pieces.append(g.name)
-        visuals = {}
-        for part, (verts, faces) in board_visual_meshes(hole, BOARD_HEIGHT, outline=outline).items():
-            rgba = COLORS["floor"] if part == "slot_floor" else COLORS["board"]
-            g = _add_mesh_geom(spec, board, f"{part}_{name}", verts, faces, rgba=rgba, group=VISIBLE_GROUP,
-                               contype=0, conaffinity=0)
-            visuals[part] = g.name
-        shape_parts[name] = {"peg": peg_geoms, "board": pieces, "visual": visuals}
+    shape_parts = {name: _add_shape(spec, grip, board, name, clearance, outline) for name in shapes}
 
     add_impedance_actuators(spec, site="tcp", refsite="target", gains=GAINS)
     model = spec.compile()

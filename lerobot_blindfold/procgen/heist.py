@@ -208,6 +208,10 @@ class HeistCore:
     def walls(self, i: int) -> np.ndarray:
         return self._walls[self._env(i)].astype(bool)
 
+    def agent_state(self) -> np.ndarray:
+        """(num_envs, 5) float32 copy: every env's agent x, y, vx, vy and rotation."""
+        return self._agent.copy()
+
     def agent_cell(self, i: int) -> tuple[int, int]:
         i = self._env(i)
         return int(np.floor(self.agent_x[i])), int(np.floor(self.agent_y[i]))

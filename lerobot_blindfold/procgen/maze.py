@@ -362,6 +362,12 @@ class MazeCore:
         w = self.world_dim
         return self._pgrid[int(i), 1 : w + 1, 1 : w + 1] == WALL
 
+    def grid(self, i: int) -> np.ndarray:
+        """A copy of env ``i``'s current grid (WALL / SPACE / GOAL codes, ``[y, x]``; the cheese goes once eaten)."""
+        self._level(i)
+        w = self.world_dim
+        return self._pgrid[int(i), 1 : w + 1, 1 : w + 1].copy()
+
     def agent_cell(self, i: int) -> tuple[int, int]:
         self._level(i)
         return int(self.x[i]), int(self.y[i])

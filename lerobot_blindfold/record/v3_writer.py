@@ -355,21 +355,42 @@ def append_episodes(
     each file before it is renamed into place.
     """
     root = Path(root)
-    if not (root / INFO_PATH).is_file():
-        raise FileNotFoundError(f"{root} is not a LeRobotDataset: no {INFO_PATH}")
     if not 0 <= compress_level <= 9:
         raise ValueError(f"compress_level={compress_level} must be in 0..9")
-    info = json.loads((root / INFO_PATH).read_text(encoding="utf-8"))
-    if info.get("codebase_version") != "v3.0":
-        raise ValueError(f"{root} is a {info.get('codebase_version')!r} dataset; only 'v3.0' is supported")
+    info = _read_info(root)
     features = {k: {**ft, "shape": tuple(ft["shape"])} for k, ft in info["features"].items()}
     user = _user_features(features)
     eps = [_episode(n, arrays, task, user) for n, (arrays, task) in enumerate(episodes)]
     if not eps:
         return []
+    last = _last_episode(root, info)
+    tasks, known = _number_episodes(root, info, eps)
+    for key in (k for k, ft in user.items() if ft["dtype"] == "image"):
+        flat = iter(_encode_pngs([ep.arrays[key] for ep in eps], compress_level, threads))
+        for ep in eps:
+            ep.pngs[key] = [next(flat) for _ in range(ep.length)]
+    groups, meta_cf = _file_groups(info, last, eps)
+    paths = [root / info["data_path"].format(chunk_index=c, file_index=f) for (c, f), _ in groups]
+    meta_path = root / DEFAULT_EPISODES_PATH.format(chunk_index=meta_cf[0], file_index=meta_cf[1])
+    for path in [*paths, meta_path]:
+        if path.exists():
+            raise FileExistsError(f"{path} already exists; v3_writer never overwrites dataset files")
+    ep_stats = _write_episode_files(features, info["fps"], groups, paths, meta_path, meta_cf, durable)
+    _write_meta(root, info, eps, tasks, known, ep_stats, durable)
+    return [ep.index for ep in eps]
 
-    # Indices continue the dataset; files continue after the last episode's (LeRobot's resume rule).
-    last, chunks = _last_episode(root, info), info["chunks_size"]
+
+def _read_info(root: Path) -> dict[str, Any]:
+    if not (root / INFO_PATH).is_file():
+        raise FileNotFoundError(f"{root} is not a LeRobotDataset: no {INFO_PATH}")
+    info = json.loads((root / INFO_PATH).read_text(encoding="utf-8"))
+    if info.get("codebase_version") != "v3.0":
+        raise ValueError(f"{root} is a {info.get('codebase_version')!r} dataset; only 'v3.0' is supported")
+    return info
+
+
+def _number_episodes(root: Path, info: dict[str, Any], eps: list[_Episode]) -> tuple[dict[str, int], int]:
+    """Give each episode its index, first frame and task index, continuing the dataset; (tasks, how many known)."""
     tasks: dict[str, int] = {}
     if info["total_tasks"] > 0:
         frame = pd.read_parquet(root / DEFAULT_TASKS_PATH)
@@ -381,12 +402,14 @@ def append_episodes(
             tasks[ep.task] = max(tasks.values(), default=-1) + 1
         ep.index, ep.start, ep.task_index = info["total_episodes"] + n, start, tasks[ep.task]
         start += ep.length
-    for key in (k for k, ft in user.items() if ft["dtype"] == "image"):
-        flat = iter(_encode_pngs([ep.arrays[key] for ep in eps], compress_level, threads))
-        for ep in eps:
-            ep.pngs[key] = [next(flat) for _ in range(ep.length)]
+    return tasks, known
 
-    # Data files: the next file once a file would reach data_files_size_in_mb (counted on raw bytes here).
+
+def _file_groups(info: dict[str, Any], last: dict[str, Any] | None, eps: list[_Episode]
+                 ) -> tuple[list[tuple[tuple[int, int], list[_Episode]]], tuple[int, int]]:
+    """Episodes grouped by data file (the next file once one would reach data_files_size_in_mb, counted on raw
+    bytes), files continuing after the last episode's (LeRobot's resume rule); and the episodes-meta file."""
+    chunks = info["chunks_size"]
     data_cf = (0, 0) if last is None else update_chunk_file_indices(*(last[k] for k in _DATA_COLUMNS[:2]), chunks)
     meta_cf = (0, 0) if last is None else update_chunk_file_indices(*(last[k] for k in _META_COLUMNS), chunks)
     limit, size, groups = info["data_files_size_in_mb"] * 1024**2, 0, [(data_cf, [])]
@@ -398,18 +421,18 @@ def append_episodes(
             size = 0
         groups[-1][1].append(ep)
         size += ep_size
-    paths = [root / info["data_path"].format(chunk_index=c, file_index=f) for (c, f), _ in groups]
-    meta_path = root / DEFAULT_EPISODES_PATH.format(chunk_index=meta_cf[0], file_index=meta_cf[1])
-    for path in [*paths, meta_path]:
-        if path.exists():
-            raise FileExistsError(f"{path} already exists; v3_writer never overwrites dataset files")
+    return groups, meta_cf
 
+
+def _write_episode_files(features: dict[str, dict], fps: int, groups: list, paths: list[Path], meta_path: Path,
+                         meta_cf: tuple[int, int], durable: bool) -> list[dict[str, Any]]:
+    """The data files and the episodes-meta file; returns each episode's stats."""
     schema = get_hf_features_from_features(features).arrow_schema
     rows, ep_stats = [], []
     for path, ((chunk, file), group) in zip(paths, groups, strict=True):
-        _write_data(path, _frame_table(schema, features, group, info["fps"]), [ep.length for ep in group], durable)
+        _write_data(path, _frame_table(schema, features, group, fps), [ep.length for ep in group], durable)
         for ep in group:
-            values = _defaults(ep, info["fps"]) | ep.arrays
+            values = _defaults(ep, fps) | ep.arrays
             stats = {k: _image_stats(values[k]) if ft["dtype"] == "image" else _numeric_stats_cached(values[k])
                      for k, ft in features.items()}
             ep_stats.append(stats)
@@ -422,7 +445,12 @@ def append_episodes(
             })
     table = pa.Table.from_pylist(rows, schema=_episodes_schema(features))
     _write_atomic(meta_path, lambda p: pq.write_table(table, p, compression="snappy"), durable)
+    return ep_stats
 
+
+def _write_meta(root: Path, info: dict[str, Any], eps: list[_Episode], tasks: dict[str, int], known: int,
+                ep_stats: list[dict[str, Any]], durable: bool) -> None:
+    """Tasks, merged stats, then info.json: the totals, written last, make the batch part of the dataset."""
     if len(tasks) > known:  # the layout of LeRobot's write_tasks (a pandas frame indexed by task)
         frame = pd.DataFrame({"task_index": np.array(list(tasks.values()), dtype=np.int64)},
                              index=pd.Index(list(tasks), name="task"))
@@ -431,8 +459,7 @@ def append_episodes(
     merged = aggregate_stats(([old] if old is not None else []) + ep_stats)  # LeRobot's merge
     _write_json(root / STATS_PATH, serialize_dict(merged), durable)
     info["total_episodes"] += len(eps)
-    info["total_frames"] = start
+    info["total_frames"] = eps[-1].start + eps[-1].length
     info["total_tasks"] = len(tasks)
     info["splits"] = {"train": f"0:{info['total_episodes']}"}
-    _write_json(root / INFO_PATH, info, durable)  # last: the totals make the batch part of the dataset
-    return [ep.index for ep in eps]
+    _write_json(root / INFO_PATH, info, durable)
