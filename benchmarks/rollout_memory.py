@@ -72,17 +72,6 @@ def train(data: Path, run: Path, seed: int, args: argparse.Namespace) -> Path:
     return ckpt
 
 
-def with_memory(ckpt: Path, memory: str, out: Path) -> Path:
-    """A copy of the checkpoint whose config selects `memory` (as `--policy.rollout_memory=` would)."""
-    target = out / f"{ckpt.parents[2].name}_{memory}"
-    shutil.rmtree(target, ignore_errors=True)
-    shutil.copytree(ckpt, target)
-    config = json.loads((target / "config.json").read_text())
-    config["rollout_memory"] = memory
-    (target / "config.json").write_text(json.dumps(config, indent=4))
-    return target
-
-
 def experiment_checkpoints(exp: Path) -> tuple[dict[str, Any], list[tuple[str, int, Path, Path]]]:
     """A finished experiment's settings and its final checkpoints as (arm, seed, checkpoint, cached evaluation)."""
     config = json.loads((exp / "config.json").read_text())
@@ -140,7 +129,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         checkpoints = [("blindfolded", seed, train(data, args.out / "runs" / f"seed{seed}", seed, args), None)
                        for seed in args.seeds]
         dataset = {"episodes": info["total_episodes"], "frames": info["total_frames"]}
-    trained_with = config["rollout_memory"] if args.from_experiment else None
+    trained_with = config["policy"]["rollout_memory"] if args.from_experiment else None
     rows: list[dict[str, Any]] = []
     for arm, seed, ckpt, cached in checkpoints:
         for memory in MEMORIES:
@@ -148,9 +137,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 suites = json.loads(cached.read_text())  # the experiment's own evaluation of this checkpoint
             else:
                 torch.manual_seed(seed)
-                variant = with_memory(ckpt, memory, args.out / "ckpt_variants" / arm)
-                suites = evaluate_checkpoint(variant, env_cfg, args.eval_episodes, min(60, args.eval_episodes),
-                                             args.eval_seed)
+                suites = evaluate_checkpoint(ckpt, env_cfg, args.eval_episodes, min(60, args.eval_episodes),
+                                             args.eval_seed, policy_overrides={"rollout_memory": memory})
             row = {"arm": arm, "seed": seed, "memory": memory} | {s: suites[s]["success"] for s in suites}
             rows.append(row)
             print(json.dumps(row), flush=True)

@@ -277,3 +277,24 @@ def test_blindfold_strength_plot(tmp_path, key, values) -> None:
     plot_sweep(results, tmp_path / "sweep.png", key)
     with Image.open(tmp_path / "sweep.png") as im:
         assert im.size[0] > 400 and im.size[1] > 200
+
+
+@pytest.mark.slow
+def test_evaluation_policy_overrides(tiny_experiment, monkeypatch) -> None:
+    """The same weights rolled out another way (``benchmarks/rollout_memory.py``): the override reaches the policy
+    that is built; an unknown field is refused."""
+    import lerobot.policies.factory as factory
+
+    from lerobot_blindfold.envs.configs import BlindfoldMazeEnv
+    from lerobot_blindfold.experiments.evaluate import evaluate_checkpoint
+
+    out, _ = tiny_experiment
+    ckpt = out / "runs" / "informed" / "seed0" / "checkpoints" / "last" / "pretrained_model"
+    built = []
+    original = factory.make_policy
+    monkeypatch.setattr(factory, "make_policy", lambda cfg, **kw: built.append(cfg.rollout_memory) or original(cfg, **kw))
+    env = BlindfoldMazeEnv(train_levels="0:6", unseen_levels="1000:max")
+    suites = evaluate_checkpoint(ckpt, env, 2, 2, 1000, policy_overrides={"rollout_memory": "window"})
+    assert built == ["window"] and suites["train_levels"]["n_episodes"] == 2
+    with pytest.raises(ValueError, match="policy override 'no_such_field' is not a field of BlindfoldedBCConfig"):
+        evaluate_checkpoint(ckpt, env, 2, 2, 1000, policy_overrides={"no_such_field": 1})

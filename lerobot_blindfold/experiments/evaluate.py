@@ -92,9 +92,12 @@ def _make_envs(env_cfg: Any, n_episodes: int, batch_size: int) -> dict:
 def evaluate_checkpoint(
     checkpoint: Path, env_cfg: Any, n_episodes: int, batch_size: int, seed: int, device: str = "cpu",
     loop: str = "compact", timings: dict[str, float] | None = None, envs: dict | None = None,
+    policy_overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Per-suite score (mean return), success rate and per-episode results of one checkpoint.
 
+    ``policy_overrides`` set fields of the checkpoint's policy config before the policy is built (e.g.
+    ``{"rollout_memory": "window"}``: the same weights rolled out another way).
     For the peg env ``n_episodes`` counts per shape: a suite of k shapes plays k * n_episodes episodes (episode
     j plays shape (seed + j) % k, so each shape equally often) and also reports its success rate per shape.
     ``envs`` (from an earlier call with the same settings) saves building them again.
@@ -111,6 +114,10 @@ def evaluate_checkpoint(
     policy_cfg = PreTrainedConfig.from_pretrained(checkpoint)
     policy_cfg.pretrained_path = Path(checkpoint)
     policy_cfg.device = device
+    for name, value in (policy_overrides or {}).items():
+        if not hasattr(policy_cfg, name):
+            raise ValueError(f"policy override {name!r} is not a field of {type(policy_cfg).__name__}")
+        setattr(policy_cfg, name, value)
     own_envs = envs is None
     envs = _make_envs(env_cfg, n_episodes, batch_size) if own_envs else envs
     policy = make_policy(cfg=policy_cfg, env_cfg=env_cfg)
