@@ -277,8 +277,8 @@ PRESETS: dict[str, list[str]] = {
     ],
     # Peg on 2 CPU cores: train hexagon and star (peg-k2's split), 64 px cameras into an IMPALA encoder, 50
     # demonstrations per shape, SERL's short episodes (150 steps: the experts need 20-90), 8 attempts per shape and
-    # checkpoint. Measured: NOT competent (informed 0-25% on its training shapes; README) and about 100 minutes
-    # (per run: 8 min of training, ~2 min per checkpoint's evaluation); kept as the smallest complete peg run.
+    # checkpoint. Measured (round board): NOT competent (informed 14%, blindfolded 19% on the training shapes;
+    # README) in 55 minutes on 2 cores; kept as the smallest complete peg run.
     "peg-cpu": [
         "--game=peg", *_peg_split(2), "--image_size=64", "--peg_max_steps=150", "--arms=[informed,blindfolded]",
         "--episodes_per_level=50", "--seeds=[0,1,2,3,4]", "--steps=800", "--eval_points=5", "--batch_size=16",
