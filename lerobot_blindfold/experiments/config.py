@@ -282,16 +282,14 @@ PRESETS: dict[str, list[str]] = {
     "peg-cpu": [
         "--game=peg", *_peg_split(2), "--image_size=64", "--peg_max_steps=150", "--arms=[informed,blindfolded]",
         "--episodes_per_level=50", "--seeds=[0,1,2,3,4]", "--steps=800", "--eval_points=5", "--batch_size=16",
-        *CPU_POLICY, "--eval_episodes=8",
-        "--eval_batch_size=32",
+        *CPU_POLICY, "--eval_episodes=8", "--eval_batch_size=32",
     ],
     # A few minutes on a CPU: the peg end-to-end test's preset (small images, short episodes, few steps).
     "peg-tiny": [
         "--game=peg", "--train_shapes=square", "--unseen_shapes=circle", "--image_size=64",
         "--policy.image_encoder=resnet10", "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]",
-        "--steps=6", "--eval_points=1",
-        "--batch_size=2", "--policy.history=4", "--policy.hidden_dim=16", "--policy.optimizer_lr=1e-3",
-        "--eval_episodes=2", "--eval_batch_size=2",
+        "--steps=6", "--eval_points=1", "--batch_size=2", "--policy.history=4", "--policy.hidden_dim=16",
+        "--policy.optimizer_lr=1e-3", "--eval_episodes=2", "--eval_batch_size=2",
     ],
     # Beyond the paper: blindfold strength from none (a disc wider than the frame) to very small, with
     # maze-quick's settings per arm (about 45 minutes on 2 CPU cores).

@@ -76,7 +76,8 @@ def write_report(
         scores = {suite: [kind.read(per_seed[sd][suite]) for sd in seeds] for suite in suites}
         base[name] = BaselineResult(
             scores=scores, final={suite: _mean_std(scores[suite]) for suite in suites},
-            episode_successes={suite: [x for sd in seeds for x in per_seed[sd][suite]["successes"]] for suite in suites},
+            episode_successes={suite: [x for sd in seeds for x in per_seed[sd][suite]["successes"]]
+                               for suite in suites},
         )
     # The best baseline is chosen on the training suite, like everything else; it is untrained, so both suites
     # estimate the same thing.
@@ -110,16 +111,14 @@ def write_report(
 
 def _arm_result(cfg: ExperimentConfig, arm: Any, out: Path, root: Path, runs: dict[int, dict[int, Any]],
                 kind: ScoreKind, steps: dict[str, int] | None) -> ArmResult:
-    suites, (train_suite, _) = cfg.suites, cfg.suites
+    suites, train_suite = cfg.suites, cfg.suites[0]
     all_steps = sorted({s for per_seed in runs.values() for s in per_seed})
     demos = dataset_metrics(root)
     frames = json.loads((root / "meta" / "info.json").read_text())["total_frames"]
-
-    def at(step: int) -> dict[str, list[float]]:
-        return {suite: [kind.read(runs[sd][step][suite]) for sd in runs if step in runs[sd]] for suite in suites}
-
-    curves = {suite: Curve(steps=all_steps, mean=[_mean_std(at(s)[suite])[0] for s in all_steps],
-                           std=[_mean_std(at(s)[suite])[1] for s in all_steps]) for suite in suites}
+    curves = {}
+    for suite in suites:  # mean and std over the seeds that saved each step
+        stats = [_mean_std([kind.read(runs[sd][s][suite]) for sd in runs if s in runs[sd]]) for s in all_steps]
+        curves[suite] = Curve(steps=all_steps, mean=[m for m, _ in stats], std=[sd for _, sd in stats])
     seeds = sorted(runs)
     selected = {sd: select_checkpoint(runs[sd], train_suite, kind) for sd in seeds}
     chosen = {sd: runs[sd][step] for sd, step in selected.items()}

@@ -291,7 +291,7 @@ def _flat(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     """A nested config dict with dotted keys (``policy.history``), so a refusal names the exact field."""
     out: dict[str, Any] = {}
     for key, value in tree.items():
-        if isinstance(value, dict) and key not in ("normalization_mapping",):
+        if isinstance(value, dict):
             out.update(_flat(value, f"{prefix}{key}."))
         else:
             out[f"{prefix}{key}"] = value

@@ -76,8 +76,8 @@ class PegKeyboardExpert(Expert):
         self.control: EpisodeControl | None = None
         self.steps = 0
         self._next_tick = 0.0
-        self._hold_xy: np.ndarray | None = None  # where x, y (and yaw) are held while not commanded
-        self._hold_yaw: float | None = None
+        self._hold_xy: np.ndarray | None = None  # where x, y are held while not commanded
+        self._hold_yaw: float | None = None  # and yaw
 
     def reset(self, seed: int) -> None:
         self.held.clear()

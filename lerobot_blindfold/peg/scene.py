@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 
 from .controller import GAINS, add_impedance_actuators  # noqa: E402
 from .meshes import board_visual_meshes, prism_vertices  # noqa: E402
-from .shapes import BOARD_HEIGHT, BOARD_OUTLINES, SHAPES, board_outline, board_pieces, get_shape, hole_outline  # noqa: E402
+from .shapes import BOARD_HEIGHT, SHAPES, board_outline, board_pieces, get_shape, hole_outline  # noqa: E402
 
 # -- layout (world frame: robot base at the origin, table top at z = 0) ------------------------------------
 HOLE_XY = (0.5, 0.0)  # board centre on the table (m)
@@ -385,8 +385,6 @@ def build_scene(shapes: tuple[str, ...] | list[str], clearance: float, max_image
     bad = [s for s in shapes if s not in SHAPES]
     if bad or not shapes:
         raise ValueError(f"shapes={list(shapes)!r} is not valid; choose one or more of {list(SHAPES)}")
-    if board not in BOARD_OUTLINES:
-        raise ValueError(f"board={board!r} is not valid; choose one of {list(BOARD_OUTLINES)}")
     base = _compiled(shapes, float(clearance), int(max_image), board)
     scene = copy.copy(base)
     scene.model = copy.deepcopy(base.model)
