@@ -23,6 +23,15 @@ still exists: a moved target gives a warning and leaves LeRobot as it is (never 
   ``lerobot.scripts.lerobot_record`` looked up at call time (``log_visualization_data``,
   ``init_keyboard_listener``), so the robot rebinds the first to show masked images, the teleoperator the second
   to keep the arrows for the game. LeRobot would need an operator-view hook in ``record_loop`` to drop them.
+- ``episode_chunks``: ``blindfolded_bc --policy.train_memory=episode`` trains the GRU on consecutive chunks of whole
+  demonstrations with its state carried (truncated BPTT), which needs batches whose row ``l`` continues row ``l`` of
+  the previous batch. LeRobot 0.6.1's ``lerobot-train`` always draws independent windows (``EpisodeAwareSampler``,
+  built inside ``train()`` with no hook). The name it imports is replaced by a factory that asks the sampler a
+  policy type registered (``register_sampler``; ``blindfolded_bc`` registers its ``EpisodeChunkSampler``, same
+  interface and resume contract, for ``train_memory="episode"``) and builds LeRobot's own for every other policy
+  and setting. The lanes per step are ``train()``'s ``cfg.batch_size`` x its accelerator's processes, read from
+  the calling frame because the sampler's arguments do not carry them. (Upstream: a ``make_sampler`` hook on
+  ``PreTrainedConfig``.)
 - ``gym_hil_mujoco4`` (applied only by who runs gym-hil's own envs: ``benchmarks/peg_speed.py``, its reference):
   gym-hil 0.1.14's operational-space controller calls ``mj_fullM(model, M, data.qM)``, which MuJoCo 4 replaced by
   ``mj_fullM(model, data, M)``; exactly that call is adapted, nothing else. Our peg env only loads gym-hil's
@@ -201,7 +210,45 @@ def _level_ranges_literal() -> None:
         loader.yaml_implicit_resolvers = resolvers
 
 
-PATCHES = {"frame_table": _frame_table, "plugin_errors": _plugin_errors, "level_ranges_literal": _level_ranges_literal}
+# policy type -> make(policy_config, lanes, dataset_from_indices, dataset_to_indices, **sampler_kwargs): a sampler
+# for lerobot-train, or None for LeRobot's own (see ``episode_chunks``); a policy package registers its own.
+SAMPLERS: dict[str, Callable[..., Any]] = {}
+
+
+def register_sampler(policy_type: str, make: Callable[..., Any]) -> None:
+    """Let ``lerobot-train`` draw `policy_type`'s batches from ``make(...)`` (when it returns a sampler)."""
+    SAMPLERS[policy_type] = make
+
+
+def _episode_chunks() -> None:
+    import lerobot.datasets as datasets_pkg
+
+    original = datasets_pkg.EpisodeAwareSampler
+    if getattr(original, "_blindfold_episode_chunks", False):
+        return
+
+    def episode_aware_sampler(dataset_from_indices: Any, dataset_to_indices: Any, **kwargs: Any) -> Any:
+        caller = sys._getframe(1).f_locals  # lerobot_train.train(): its cfg and accelerator
+        cfg = caller.get("cfg")
+        make = SAMPLERS.get(getattr(getattr(cfg, "policy", None), "type", None))
+        if make is not None:
+            processes = int(getattr(caller.get("accelerator"), "num_processes", 1) or 1)
+            sampler = make(cfg.policy, cfg.batch_size * processes, dataset_from_indices, dataset_to_indices, **kwargs)
+            if sampler is not None:
+                return sampler
+        return original(dataset_from_indices, dataset_to_indices, **kwargs)
+
+    episode_aware_sampler._blindfold_episode_chunks = True  # type: ignore[attr-defined]
+    datasets_pkg.EpisodeAwareSampler = episode_aware_sampler
+    train_module = sys.modules.get("lerobot.scripts.lerobot_train")
+    if train_module is not None:
+        if train_module.__dict__.get("EpisodeAwareSampler") is not original:
+            raise AttributeError("lerobot.scripts.lerobot_train.EpisodeAwareSampler is not LeRobot's sampler")
+        train_module.EpisodeAwareSampler = episode_aware_sampler
+
+
+PATCHES = {"frame_table": _frame_table, "plugin_errors": _plugin_errors, "level_ranges_literal": _level_ranges_literal,
+           "episode_chunks": _episode_chunks}
 
 
 def rebind(module_name: str, name: str, make: Callable[[Any], Any]) -> Callable[[], None] | None:

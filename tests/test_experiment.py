@@ -247,6 +247,58 @@ def test_epochs_to_steps_and_checkpoint_selection() -> None:
     assert select_checkpoint(guarded, "train_levels", kind) == 400
 
 
+def test_plateau_stop_reads_the_training_suite_only() -> None:
+    from lerobot_blindfold.experiments.results import ScoreKind
+    from lerobot_blindfold.experiments.run import plateaued
+
+    kind = ScoreKind.of("maze")
+
+    class TrainOnly(dict):
+        def __getitem__(self, key):
+            if key == "unseen_levels":
+                raise AssertionError("the stop read an unseen score")
+            return super().__getitem__(key)
+
+    def runs(*train):
+        return {100 * (i + 1): TrainOnly(train_levels={"score": s}) for i, s in enumerate(train)}
+
+    assert plateaued(runs(4.0, 6.0), "train_levels", kind, 1) is None  # still improving
+    assert "maximum" in plateaued(runs(4.0, 10.0), "train_levels", kind, 5)
+    assert "for the last 1" in plateaued(runs(4.0, 7.0, 7.0), "train_levels", kind, 1)  # a tie is no gain
+    assert plateaued(runs(4.0, 7.0, 6.0), "train_levels", kind, 2) is None  # patience 2: one more chance
+    assert "for the last 2" in plateaued(runs(4.0, 7.0, 6.0, 7.0), "train_levels", kind, 2)
+
+
+def test_a_plateaued_run_stops_and_its_stop_is_kept(tmp_path, monkeypatch) -> None:
+    from lerobot_blindfold.experiments.run import Experiment
+
+    cfg = parse_args(["--preset=maze-tiny", f"--output_dir={tmp_path}", "--steps=500", "--eval_points=5",
+                      "--stop_patience=1"])
+    exp = Experiment(cfg)
+    trained: list[int] = []
+    scores = {100: 4.0, 200: 8.0, 300: 8.0, 400: 9.0, 500: 9.5}  # flat from 200 to 300: stop after 300
+
+    def train(arm, seed, dataset, until=None):
+        trained.append(until)
+        return exp.run_dir(arm, seed)
+
+    def evaluate_run(arm, seed, run):
+        return {s: {"train_levels": {"score": scores[s]}} for s in trained}
+
+    monkeypatch.setattr(exp, "train", train)
+    monkeypatch.setattr(exp, "evaluate_run", evaluate_run)
+    monkeypatch.setattr(exp, "steps", lambda dataset: 500)
+    arm = cfg.arm_specs[0]
+    exp.run_dir(arm, 0).mkdir(parents=True)
+    exp.train_until_plateau(arm, 0, tmp_path)
+    assert trained == [100, 200, 300]
+    assert json.loads((exp.run_dir(arm, 0) / "early_stop.json").read_text())["step"] == 300
+    exp.train_until_plateau(arm, 0, tmp_path)  # a rerun keeps the stop
+    assert trained == [100, 200, 300]
+    with pytest.raises(ValueError, match="stop_patience=0"):
+        ExperimentConfig(stop_patience=0)
+
+
 def test_comparison_statistics() -> None:
     c = compare([True] * 20 + [False] * 80, [True] * 60 + [False] * 40)
     assert np.isclose(c.diff, 4.0) and c.ci95[0] > 0 and c.p_value < 1e-6

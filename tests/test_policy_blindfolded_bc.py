@@ -63,11 +63,13 @@ def test_delta_indices_cover_the_history_window() -> None:
     assert cfg.observation_delta_indices == [-4, -3, -2, -1, 0]
     assert cfg.action_delta_indices == [-4, -3, -2, -1, 0]
     assert cfg.reward_delta_indices is None
+    chunks = make_config(history=5, train_memory="episode")  # a chunk is read forward from its first frame
+    assert chunks.observation_delta_indices == chunks.action_delta_indices == [0, 1, 2, 3, 4]
 
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("rollout_memory", "forever"), ("image_encoder", "vit"), ("action_head", "beta"),
+    [("rollout_memory", "forever"), ("train_memory", "chunks"), ("image_encoder", "vit"), ("action_head", "beta"),
      ("discrete_action_selection", "greedy")],
 )
 def test_bad_choice_raises_naming_value_and_choices(field: str, value: str) -> None:
@@ -125,7 +127,7 @@ def test_padded_steps_neither_read_nor_update_the_state() -> None:
     valid = torch.ones(3, 6, dtype=torch.bool)
     valid[0, :2] = False  # leading pads (window before the episode start)
     valid[2, 5:] = False  # a trailing pad
-    out = policy.model.unroll(x, valid)
+    out, _ = policy.model.unroll(x, valid)
     torch.testing.assert_close(out[0, 2:], gru(x[0:1, 2:])[0][0])
     torch.testing.assert_close(out[1], gru(x[1:2])[0][0])
     torch.testing.assert_close(out[2, :5], gru(x[2:3, :5])[0][0])
@@ -147,7 +149,7 @@ def test_rollout_matches_training_unroll_over_a_padded_window(memory: str) -> No
     valid = torch.ones(2, 6, dtype=torch.bool)
     valid[:, :pads] = False
     with torch.no_grad():
-        feats = policy.model.unroll(policy.model.encode(window, 2, 6), valid)
+        feats, _ = policy.model.unroll(policy.model.encode(window, 2, 6), valid)
         means, _ = policy.model.dist_params(feats)
     torch.testing.assert_close(means[:, pads:].transpose(0, 1), actions, rtol=1e-5, atol=1e-6)
 
@@ -255,3 +257,16 @@ def test_save_survives_gru_weights_sharing_one_flat_buffer(tmp_path) -> None:
     loaded = BlindfoldedBCPolicy.from_pretrained(tmp_path / "ckpt")
     for key, value in policy.state_dict().items():
         assert torch.equal(value, loaded.state_dict()[key]), key
+
+
+def test_image_downsample_is_the_encoder_on_average_pooled_frames() -> None:
+    pooled_policy = BlindfoldedBCPolicy(make_config(size=16, image_downsample=2))
+    small = BlindfoldedBCPolicy(make_config(size=8))
+    small.load_state_dict(pooled_policy.state_dict())  # same weights: the encoder sees 8x8 frames in both
+    frames = torch.randn(3, 3, 16, 16)
+    with torch.no_grad():
+        a = pooled_policy.model.encode({"observation.image": frames}, 3, 1)
+        b = small.model.encode({"observation.image": torch.nn.functional.avg_pool2d(frames, 2)}, 3, 1)
+    torch.testing.assert_close(a, b)
+    with pytest.raises(ValueError, match="image_downsample=3 must divide"):
+        BlindfoldedBCPolicy(make_config(size=16, image_downsample=3))

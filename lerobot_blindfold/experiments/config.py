@@ -19,7 +19,10 @@ paper's P = 0 row (an unmasked operator) is the ``informed`` arm.
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from lerobot_blindfold.experiments.launch import LAUNCHERS, RayConfig
 from lerobot_blindfold.levels import LevelRange, check_disjoint
@@ -103,6 +106,11 @@ class ExperimentConfig:
     """Checkpoints evaluated per run, evenly spaced, the last one at the final step. The reported ("selected")
     checkpoint of each run is its best on the training suite (the paper's early stopping), never chosen by the
     unseen suite."""
+    stop_patience: int | None = None
+    """Stop a run early once its training-suite score has not beaten its best for this many consecutive
+    checkpoints, or has reached the score's ceiling (10 / 100%); its later checkpoints are never trained and its
+    worker moves on to the runs still learning. Read from the training suite only. None: every run trains to
+    the end."""
     baselines: list[str] | None = None
     """Untrained arms evaluated on the same suites, levels and episodes: "random" (uniform over the env's actions)
     and "random-moves" (uniform over the expert's moves); None: both for maze/heist, "random" for peg."""
@@ -157,6 +165,8 @@ class ExperimentConfig:
         for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "eval_episodes", "peg_max_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
+        if self.stop_patience is not None and self.stop_patience < 1:
+            raise ValueError(f"stop_patience={self.stop_patience} must be >= 1 (or unset, to train every run to the end)")
         if self.epochs is not None and not self.epochs > 0:
             raise ValueError(f"epochs={self.epochs} must be > 0 (or unset, to train for `steps`)")
         if self.baselines is None:
@@ -188,6 +198,25 @@ class ExperimentConfig:
     def suites(self) -> tuple[str, str]:
         """The evaluation suites' names: training and unseen levels (maze, heist) or shapes (peg)."""
         return ("train_shapes", "unseen_shapes") if self.game == "peg" else ("train_levels", "unseen_levels")
+
+
+def epochs_to_steps(epochs: float, samples: int, batch_size: int) -> int:
+    """Optimiser steps for `epochs` passes over `samples` batch rows per epoch (`samples_per_epoch`)."""
+    return max(1, math.ceil(epochs * samples / batch_size))
+
+
+def samples_per_epoch(dataset: Path, policy: BlindfoldedBCConfig) -> int:
+    """Batch rows in one pass over a dataset: one window per frame (LeRobot's sampler), or, for
+    ``train_memory="episode"``, one chunk per `history` frames of each episode (``episode_sampler``)."""
+    if policy.train_memory != "episode":
+        return json.loads((dataset / "meta" / "info.json").read_text())["total_frames"]
+    import pyarrow.parquet as pq
+
+    from lerobot_blindfold.policies.blindfolded_bc.episode_sampler import chunks_per_episode
+
+    lengths = [n for f in sorted((dataset / "meta" / "episodes").glob("*/*.parquet"))
+               for n in pq.read_table(f, columns=["length"]).column("length").to_pylist()]
+    return int(chunks_per_episode(lengths, policy.history).sum())
 
 
 GAMES = ("maze", "heist", "peg")

@@ -11,7 +11,7 @@ from typing import Any
 import draccus
 import numpy as np
 
-from lerobot_blindfold.experiments.config import ExperimentConfig
+from lerobot_blindfold.experiments.config import ExperimentConfig, samples_per_epoch
 from lerobot_blindfold.experiments.results import (
     ArmResult,
     BaselineResult,
@@ -140,8 +140,15 @@ def _arm_result(cfg: ExperimentConfig, arm: Any, out: Path, root: Path, runs: di
         curves=curves,
         training=training_curves(out / "runs" / root.name, seeds),
         frames=frames,
-        curve_epochs=[s * cfg.batch_size / frames for s in all_steps],
+        curve_epochs=[s * cfg.batch_size / samples_per_epoch(root, cfg.policy) for s in all_steps],
+        stopped_at=[_stopped_at(out / "runs" / root.name / f"seed{sd}") for sd in seeds],
     )
+
+
+def _stopped_at(run: Path) -> int | None:
+    """The step a plateau stopped a run at (``Experiment.train_until_plateau``), None if it ran to the end."""
+    path = run / "early_stop.json"
+    return int(json.loads(path.read_text())["step"]) if path.exists() else None
 
 
 _LOG_LINE = re.compile(r"\bloss:([-\d.e]+).*?\b(accuracy|action_mse):([-\d.e]+)")
@@ -229,6 +236,10 @@ def markdown(results: Results) -> str:
     lines += _per_shape_table(results)
     lines += ["", "Selected checkpoints (best on the training suite, per seed): " + "; ".join(
         f"{name} {a.selected_steps} of {a.train_steps}" for name, a in results.arms.items()) + "."]
+    stops = {name: a.stopped_at for name, a in results.arms.items() if any(x is not None for x in a.stopped_at)}
+    if stops:
+        lines += ["", "Stopped early on a training-suite plateau (step per seed, - ran to the end): " + "; ".join(
+            f"{name} [{', '.join('-' if x is None else str(x) for x in at)}]" for name, at in stops.items()) + "."]
     where = unseen.replace("_", " ")
     for name, c in {**results.unseen_comparisons, **results.unseen_vs_best_baseline}.items():
         lines += ["", f"{where.capitalize()}, {name}: {_difference(c, kind)}"]

@@ -87,6 +87,7 @@ class ArmResult:
     training: TrainingCurve
     frames: int
     curve_epochs: list[float]
+    stopped_at: list[int | None] = field(default_factory=list)  # per seed: the step a plateau stopped it at
 
 
 @dataclass
@@ -137,7 +138,7 @@ class Results:
         def arm(a: dict[str, Any]) -> ArmResult:
             a = {**a, "curves": {s: Curve(**c) for s, c in a["curves"].items()},
                  "training": TrainingCurve(**(a.get("training") or {}))}
-            return ArmResult(**{f.name: a[f.name] for f in fields(ArmResult)})
+            return ArmResult(**{f.name: a[f.name] for f in fields(ArmResult) if f.name in a})
 
         return cls(
             preset=data["preset"], output_dir=data["output_dir"], config=data["config"], suites=list(data["suites"]),

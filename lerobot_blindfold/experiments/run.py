@@ -29,8 +29,9 @@ import draccus
 
 from lerobot_blindfold.blindfolds.config import BlindfoldConfig, HoleMaskConfig, LocalViewConfig, NoBlindfoldConfig
 from lerobot_blindfold.envs.configs import BlindfoldHeistEnv, BlindfoldMazeEnv, BlindfoldPegEnv
-from lerobot_blindfold.experiments.config import PRESETS, Arm, ExperimentConfig
+from lerobot_blindfold.experiments.config import PRESETS, Arm, ExperimentConfig, epochs_to_steps, samples_per_epoch
 from lerobot_blindfold.experiments.launch import Job, child_preexec, run_jobs
+from lerobot_blindfold.experiments.results import ScoreKind
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
 from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock
@@ -107,19 +108,21 @@ class Experiment:
         return self.out / "runs" / self.dataset_dir(arm).name / f"seed{seed}"
 
     def steps(self, dataset: Path) -> int:
-        """Training steps of an arm: `steps`, or `epochs` passes over its dataset (one window per frame)."""
+        """Training steps of an arm: `steps`, or `epochs` passes over its own dataset (windows: one per frame;
+        episode chunks: one slot per chunk), so each arm gets the passes it is told whatever its size."""
         if self.cfg.epochs is None:
             return self.cfg.steps
-        frames = json.loads((dataset / "meta" / "info.json").read_text())["total_frames"]
-        return epochs_to_steps(self.cfg.epochs, frames, self.cfg.batch_size)
+        return epochs_to_steps(self.cfg.epochs, samples_per_epoch(dataset, self.cfg.policy), self.cfg.batch_size)
 
     def save_freq(self, steps: int) -> int:
         return max(1, steps // self.cfg.eval_points)
 
-    def train(self, arm: Arm, seed: int, dataset: Path) -> Path:
+    def train(self, arm: Arm, seed: int, dataset: Path, until: int | None = None) -> Path:
+        """Train one run to step `until` (default: all its steps), continuing from its last checkpoint."""
         run = self.run_dir(arm, seed)
         final = run / "checkpoints" / "last" / "pretrained_model"
-        steps = self.steps(dataset)
+        total = self.steps(dataset)
+        steps = total if until is None else min(until, total)
         if self.checkpoints(run) and max(self.checkpoints(run)) >= steps:
             return run
         c = self.cfg
@@ -134,13 +137,13 @@ class Experiment:
             *launch,
             f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
             "--policy.type=blindfolded_bc", *policy_flags(c.policy),
-            f"--batch_size={c.batch_size // c.processes_per_run}", f"--steps={steps}", f"--save_freq={self.save_freq(steps)}",
-            f"--log_freq={max(1, self.save_freq(steps) // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
+            f"--batch_size={c.batch_size // c.processes_per_run}", f"--steps={steps}", f"--save_freq={self.save_freq(total)}",
+            f"--log_freq={max(1, self.save_freq(total) // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
             "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={run}",
         ]
         if final.exists():  # an interrupted or extended run: continue from its last checkpoint to `steps`
             cmd = [*launch, f"--config_path={final / 'train_config.json'}", "--resume=true", f"--steps={steps}",
-                   f"--save_freq={self.save_freq(steps)}"]
+                   f"--save_freq={self.save_freq(total)}"]
         elif run.exists():
             shutil.rmtree(run)  # died before its first checkpoint: start over
         run.parent.mkdir(parents=True, exist_ok=True)
@@ -184,11 +187,36 @@ class Experiment:
 
     def job(self, arm: Arm, seed: int, dataset: Path) -> dict[int, Any]:
         """Train one (arm, seed) and evaluate each of its checkpoints: one worker's share of the experiment."""
-        run = self.train(arm, seed, dataset)
+        run = self.run_dir(arm, seed)
+        if self.cfg.stop_patience is not None:
+            self.train_until_plateau(arm, seed, dataset)
+        else:
+            self.train(arm, seed, dataset)
+        return self.evaluate_run(arm, seed, run)
+
+    def evaluate_run(self, arm: Arm, seed: int, run: Path) -> dict[int, Any]:
+        """Scores of every saved checkpoint of a run (cached per checkpoint)."""
         ckpts = sorted(self.checkpoints(run).items())
         evals = self.out / "evals" / self.dataset_dir(arm).name / f"seed{seed}"
         results = self.evaluate([(str(ckpt), evals / f"{step:08d}.json") for step, ckpt in ckpts])
         return {step: r for (step, _), r in zip(ckpts, results, strict=True)}
+
+    def train_until_plateau(self, arm: Arm, seed: int, dataset: Path) -> None:
+        """Train one checkpoint interval at a time, evaluating each checkpoint, until the run's training-suite
+        score has plateaued (`plateaued`) or its steps are done. The stop is written to the run's folder
+        (`early_stop.json`), so a rerun keeps it; only the training suite decides."""
+        run = self.run_dir(arm, seed)
+        stop_file = run / "early_stop.json"
+        total = self.steps(dataset)
+        freq = self.save_freq(total)
+        for point in sorted({*range(freq, total, freq), total}):
+            if stop_file.exists():
+                return
+            self.train(arm, seed, dataset, until=point)
+            why = plateaued(self.evaluate_run(arm, seed, run), self.cfg.suites[0], ScoreKind.of(self.cfg.game),
+                            self.cfg.stop_patience or 1)
+            if why and point < total:
+                stop_file.write_text(json.dumps({"step": point, "of": total, "why": why}))
 
     def baseline_job(self, kind: str) -> dict[int, Any]:
         """A random baseline, once per training seed (its random stream), on the clones' episodes."""
@@ -264,7 +292,7 @@ class Experiment:
 # Settings a rerun on the same output folder may change: they add stages or change how jobs run, never what a
 # cached stage holds (steps/epochs may grow: runs continue). Every other field must match the folder's config.json.
 RESUMABLE_FIELDS = {"preset", "output_dir", "parallel", "launcher", "ray", "train_launcher", "processes_per_run",
-                    "seeds", "arms", "baselines", "steps", "epochs"}
+                    "seeds", "arms", "baselines", "steps", "epochs", "stop_patience"}
 
 
 def _cli_value(value: Any) -> str:
@@ -311,6 +339,19 @@ def _arm(cfg: ExperimentConfig, name: str) -> Arm:
     return next((a for a in cfg.arm_specs if a.name == name), None) or Arm.parse(name)
 
 
+def plateaued(per_step: dict[int, Any], train_suite: str, kind: ScoreKind, patience: int) -> str | None:
+    """Why a run should stop, from its training-suite scores so far (never the unseen suite): the latest
+    checkpoint is at the score's ceiling, or the last `patience` checkpoints did not beat the best before them."""
+    steps = sorted(per_step)
+    scores = [kind.read(per_step[s][train_suite]) for s in steps]
+    if scores and scores[-1] >= kind.max:
+        return f"training-suite score {scores[-1]:g} is the maximum"
+    if len(scores) > patience and max(scores[-patience:]) <= max(scores[:-patience]):
+        return (f"training-suite score not above {max(scores[:-patience]):g} for the last {patience} "
+                f"checkpoint(s)")
+    return None
+
+
 def record_job(cfg: ExperimentConfig, arm: str, *matched: Path) -> Path:
     """Record one arm's dataset (informed-ext: as many demonstrations as the `matched` datasets' lengths need)."""
     exp = Experiment(cfg)
@@ -325,11 +366,6 @@ def train_eval_job(cfg: ExperimentConfig, arm: str, seed: int, dataset: Path) ->
 
 def baseline_job(cfg: ExperimentConfig, kind: str) -> dict[int, Any]:
     return Experiment(cfg).baseline_job(kind)
-
-
-def epochs_to_steps(epochs: float, frames: int, batch_size: int) -> int:
-    """Optimiser steps for `epochs` passes over `frames` training windows (LeRobot samples one window per frame)."""
-    return max(1, math.ceil(epochs * frames / batch_size))
 
 
 def env_config(cfg: ExperimentConfig) -> BlindfoldMazeEnv | BlindfoldHeistEnv | BlindfoldPegEnv:

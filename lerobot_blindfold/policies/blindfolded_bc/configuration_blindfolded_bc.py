@@ -17,6 +17,7 @@ from lerobot_blindfold.policies.blindfolded_bc.schedulers import StepDecaySchedu
 IMAGE_ENCODERS = ("auto", "impala", "resnet10")
 ACTION_HEADS = ("auto", "categorical", "gaussian")
 ROLLOUT_MEMORIES = ("episode", "window")
+TRAIN_MEMORIES = ("window", "episode")
 DISCRETE_SELECTIONS = ("sample", "argmax")
 # Frames smaller than this on their longer side are game frames (IMPALA); larger ones are camera frames.
 AUTO_IMPALA_MAX_SIDE = 96
@@ -34,9 +35,14 @@ class BlindfoldedBCConfig(PreTrainedConfig):
 
     # -- sequence / memory
     history: int = 32
-    """Length T of the training windows (delta indices `range(1-T, 1)` on every `observation.*` key and on
-    `action`); the GRU is unrolled over them from a zero state, the loss covers every non-padded step. Also the
-    window re-run at rollout when `rollout_memory="window"`."""
+    """Length T of the training windows or chunks (see `train_memory`), unrolled by the GRU; the loss covers
+    every non-padded step. Also the window re-run at rollout when `rollout_memory="window"`."""
+    train_memory: str = "window"
+    """"window": each batch row is an independent window of the T steps ending at a random frame (delta indices
+    `range(1-T, 1)`), unrolled from a zero GRU state. "episode": each row is a lane that walks whole demonstrations
+    T steps per optimiser step (delta indices `range(0, T)`), the GRU state carried from chunk to chunk of one
+    episode (truncated BPTT, detached) and reset at the next episode, so training sees the context rollout keeps
+    (`episode_sampler.py`; lerobot-train's sampler is swapped by `lerobot_patches.episode_chunks`)."""
     rollout_memory: str = "episode"
     """"episode" carries the GRU state through the whole episode (cleared by `reset()`); "window" re-runs the GRU
     from a zero state over the last `history` steps each step, exactly as in training."""
@@ -47,6 +53,9 @@ class BlindfoldedBCConfig(PreTrainedConfig):
     "auto" (impala when every frame's longer side is < 96 px, else resnet10)."""
     impala_channels: list[int] = field(default_factory=lambda: [16, 32, 32])
     """Channels of the IMPALA stages (paper: 16, 32, 32)."""
+    image_downsample: int = 1
+    """Average-pool every frame by this factor before the image encoder (1: none). 2 turns 64x64 game frames
+    into 32x32 ones, where a maze cell is still ~2 px: the encoder, most of a training step, runs ~3x faster."""
     hidden_dim: int = 256
     """GRU hidden size, also the IMPALA fc output size (paper: 1024 maze, 512/1024 heist, 1024 peg)."""
     image_embed_dim: int | None = None
@@ -106,10 +115,12 @@ class BlindfoldedBCConfig(PreTrainedConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         _check_choice("rollout_memory", self.rollout_memory, ROLLOUT_MEMORIES)
+        _check_choice("train_memory", self.train_memory, TRAIN_MEMORIES)
         _check_choice("image_encoder", self.image_encoder, IMAGE_ENCODERS)
         _check_choice("action_head", self.action_head, ACTION_HEADS)
         _check_choice("discrete_action_selection", self.discrete_action_selection, DISCRETE_SELECTIONS)
-        for name in ("history", "hidden_dim", "state_embed_dim", "gru_layers", "num_discrete_actions"):
+        for name in ("history", "hidden_dim", "state_embed_dim", "gru_layers", "num_discrete_actions",
+                     "image_downsample"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a positive integer")
         if self.image_embed_dim is not None and self.image_embed_dim < 1:
@@ -133,11 +144,13 @@ class BlindfoldedBCConfig(PreTrainedConfig):
 
     @property
     def observation_delta_indices(self) -> list[int]:
+        if self.train_memory == "episode":  # a chunk read forward from its first frame
+            return list(range(self.history))
         return list(range(1 - self.history, 1))
 
     @property
     def action_delta_indices(self) -> list[int]:
-        return list(range(1 - self.history, 1))
+        return self.observation_delta_indices
 
     @property
     def reward_delta_indices(self) -> None:

@@ -1,7 +1,9 @@
 """The `blindfolded_bc` policy: per-step encoder -> single GRU -> categorical or diagonal-Gaussian head.
 
-Training (`forward`) unrolls the GRU over LeRobot's delta-index windows `(B, T, ...)` from a zero state, skipping
-padded steps (`<key>_is_pad`) both in the recurrence and in the loss. Rollout (`select_action`) gets one step
+Training (`forward`) unrolls the GRU over LeRobot's delta-index windows `(B, T, ...)`, skipping padded steps
+(`<key>_is_pad`) both in the recurrence and in the loss: from a zero state (`train_memory="window"`), or, for
+`train_memory="episode"`, from the state the same lane reached at the end of the previous chunk of its episode
+(recognised by the batch's `episode_index` and `index`), detached: truncated BPTT. Rollout (`select_action`) gets one step
 `(B, ...)` at a time and either carries the GRU state through the episode or re-runs the last `history` steps,
 per `config.rollout_memory`; `reset()` clears it.
 """
@@ -43,7 +45,11 @@ class BlindfoldedBCModel(nn.Module):
         in_dim = 0
         self.image_encoder: nn.Module | None = None
         if self.image_keys:
-            image_shape = config.image_features[self.image_keys[0]].shape
+            c, h, w = config.image_features[self.image_keys[0]].shape
+            k = config.image_downsample
+            if h % k or w % k:
+                raise ValueError(f"image_downsample={k} must divide the frames' {h}x{w} size")
+            image_shape = (c, h // k, w // k)
             embed = config.image_embed_dim or config.hidden_dim
             if config.resolved_image_encoder() == "impala":
                 self.image_encoder = ImpalaEncoder(image_shape, embed, config.impala_channels)
@@ -74,6 +80,8 @@ class BlindfoldedBCModel(nn.Module):
             for key in self.image_keys:
                 img = batch[key]
                 img = img.reshape(b * t, *img.shape[-3:]).to(torch.float32)
+                if self.config.image_downsample > 1:
+                    img = F.avg_pool2d(img, self.config.image_downsample)
                 if self.config.channels_last:
                     img = img.contiguous(memory_format=torch.channels_last)
                 parts.append(self.image_encoder(img).view(b, t, -1))
@@ -82,8 +90,10 @@ class BlindfoldedBCModel(nn.Module):
             parts.append(self.state_encoder(torch.cat(states, dim=-1)))
         return torch.cat(parts, dim=-1)
 
-    def unroll(self, x: Tensor, valid: Tensor | None) -> Tensor:
-        """Run the GRU over `(B, T, E)` from a zero state; invalid (padded) steps neither read nor update the state.
+    def unroll(self, x: Tensor, valid: Tensor | None, h0: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """Run the GRU over `(B, T, E)` from `h0` (None: zeros); invalid (padded) steps neither read nor update the
+        state. Returns the outputs `(B, T, H)` and the final state `(L, B, H)`, which is the state after the row's last
+        step only for rows without padding (a padded row's chunk ends its episode: nothing carries it on).
 
         Valid steps of each row are moved to the front (time order kept) and the GRU runs over the whole window
         at once: the recurrence is causal, so the outputs of the valid (front) steps never see the padded steps
@@ -91,14 +101,14 @@ class BlindfoldedBCModel(nn.Module):
         the caller. (One fused GRU call, no packing: cheaper than `pack_padded_sequence` on short windows.)
         """
         if valid is None or bool(valid.all()):
-            return self.gru(x)[0]
+            return self.gru(x, h0)
         b, t, e = x.shape
         order = torch.argsort((~valid).to(torch.int8), dim=1, stable=True)
         lengths = valid.sum(dim=1)
         compact = torch.gather(x, 1, order.unsqueeze(-1).expand(b, t, e))
-        out = self.gru(compact)[0]
+        out, last = self.gru(compact, h0)
         out = out * (torch.arange(t, device=x.device)[None, :] < lengths[:, None]).unsqueeze(-1)
-        return torch.zeros_like(out).scatter(1, order.unsqueeze(-1).expand_as(out), out)
+        return torch.zeros_like(out).scatter(1, order.unsqueeze(-1).expand_as(out), out), last
 
     def dist_params(self, features: Tensor) -> tuple[Tensor, Tensor | None]:
         """Head output: `(logits, None)` for the categorical head, `(mean, log_std)` for the Gaussian one."""
@@ -135,6 +145,8 @@ class BlindfoldedBCPolicy(PreTrainedPolicy):
         self._hidden: Tensor | None = None
         self._window: deque[Tensor] = deque(maxlen=config.history)
         self._batch_size: int | None = None
+        # train_memory="episode": per lane, the GRU state after its last chunk and where that chunk's episode goes on
+        self._lanes: tuple[Tensor, Tensor, Tensor] | None = None  # (state (L, B, H), episode_index, next index)
 
     # -- LeRobot API --------------------------------------------------------------------------------------------
     def get_optim_params(self) -> list[nn.Parameter]:
@@ -182,7 +194,12 @@ class BlindfoldedBCPolicy(PreTrainedPolicy):
             raise ValueError(f"reduction={reduction!r} is not valid; choose one of ['mean', 'none']")
         b, t = self._time_layout(batch)
         valid = self._valid_mask(batch, b, t)
-        feats = self.model.unroll(self.model.encode(batch, b, t), valid)
+        h0 = self._carried_state(batch, b) if self.training and self.config.train_memory == "episode" else None
+        feats, last = self.model.unroll(self.model.encode(batch, b, t), valid, h0)
+        if h0 is not None:
+            n_valid = torch.full((b,), t, device=last.device) if valid is None else valid.sum(dim=1)
+            self._lanes = (last.detach(), batch["episode_index"].reshape(b, -1)[:, 0],
+                           batch["index"].reshape(b, -1)[:, 0] + n_valid.to(batch["index"].device))
         params, log_std = self.model.dist_params(feats)
         target = batch[ACTION]
         if self.model.categorical:
@@ -211,6 +228,21 @@ class BlindfoldedBCPolicy(PreTrainedPolicy):
         if reduction == "none":
             return (nll * weight).sum(dim=1) / weight.sum(dim=1).clamp(min=1.0), info
         return (nll * weight).sum() / n_valid, info
+
+    def _carried_state(self, batch: dict[str, Tensor], b: int) -> Tensor:
+        """Initial GRU state of each row: the state its lane reached if the row's chunk continues the lane's
+        previous chunk (same episode, starting at the frame after it), else zeros (a new episode)."""
+        if "episode_index" not in batch or "index" not in batch:
+            raise ValueError("train_memory='episode' needs the batch's 'episode_index' and 'index' (LeRobotDataset "
+                             "items carry them); got keys " + str(sorted(batch)))
+        cfg = self.config
+        h0 = torch.zeros(cfg.gru_layers, b, cfg.hidden_dim, device=self.model.head.weight.device)
+        if self._lanes is not None and self._lanes[0].shape[1] == b:
+            state, episode, next_index = self._lanes
+            cont = (batch["episode_index"].reshape(b, -1)[:, 0] == episode) & \
+                   (batch["index"].reshape(b, -1)[:, 0] == next_index)
+            h0 = torch.where(cont.to(h0.device)[None, :, None], state, h0)
+        return h0
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:

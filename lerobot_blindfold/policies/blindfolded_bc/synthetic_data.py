@@ -41,7 +41,7 @@ def write_memory_dataset(
     *,
     repo_id: str = "local/memory_task",
     n_episodes: int = 3,
-    episode_len: int = 8,
+    episode_len: int | Sequence[int] = 8,
     image_size: int = 64,
     n_cues: int = 4,
     camera_keys: Sequence[str] = ("observation.image",),
@@ -54,7 +54,7 @@ def write_memory_dataset(
     """Write the dataset at `root` (must not exist) and return the cue sequence of every episode.
 
     `continuous_action_dim=None` writes discrete actions (int64 index of the previous cue); an int writes float32
-    codes of that size.
+    codes of that size. `episode_len` may list one length per episode.
     """
     from lerobot.datasets import LeRobotDataset
 
@@ -79,8 +79,11 @@ def write_memory_dataset(
     )
     rng = np.random.default_rng(seed)
     all_cues: list[list[int]] = []
-    for _ in range(n_episodes):
-        cues = [int(c) for c in rng.integers(0, n_cues, size=episode_len)]
+    lengths = [episode_len] * n_episodes if isinstance(episode_len, int) else list(episode_len)
+    if len(lengths) != n_episodes:
+        raise ValueError(f"episode_len lists {len(lengths)} lengths for n_episodes={n_episodes}")
+    for length in lengths:
+        cues = [int(c) for c in rng.integers(0, n_cues, size=length)]
         for t, cue in enumerate(cues):
             previous = cues[t - 1] if t > 0 else 0
             frame: dict[str, object] = {key: cue_frame(rng, cue, image_size) for key in camera_keys}
@@ -90,7 +93,7 @@ def write_memory_dataset(
                 frame["action"] = np.array([previous], dtype=np.int64)
             else:
                 frame["action"] = continuous_code(previous, continuous_action_dim)
-            last = t == episode_len - 1
+            last = t == length - 1
             frame["next.reward"] = np.array([10.0 if last else 0.0], dtype=np.float32)
             frame["next.done"] = np.array([last])
             frame["task"] = "recall the previous cue"
