@@ -1,7 +1,8 @@
 """Which rollout memory of `blindfolded_bc` generalises better on unseen maze levels: "episode" or "window"?
 
-Training is identical for both (GRU unrolled over `history`-step windows from a zero state), so each trained
-checkpoint is evaluated twice, differing only in `rollout_memory`:
+Training is identical for both (whatever `train_memory` the checkpoint was trained with: `history`-step windows
+from a zero state, or chunks of whole episodes with the state carried), so each trained checkpoint is evaluated
+twice, differing only in `rollout_memory`:
   * "episode": the GRU state is carried through the whole episode (up to 500 steps, beyond the training horizon);
   * "window": each step re-runs the GRU from zero over the last `history` steps (exactly the training condition).
 
@@ -79,7 +80,8 @@ def experiment_checkpoints(exp: Path) -> tuple[dict[str, Any], list[tuple[str, i
     for run in sorted((exp / "runs").glob("*/seed*")):
         steps = {int(d.name): d / "pretrained_model" for d in (run / "checkpoints").glob("[0-9]*")
                  if (d / "pretrained_model").is_dir()}
-        if steps and max(steps) >= config["steps"]:
+        finished = config.get("epochs") is not None or (run / "early_stop.json").exists()  # ends before `steps`
+        if steps and (finished or max(steps) >= config["steps"]):
             cached = exp / "evals" / run.parent.name / run.name / f"{max(steps):08d}.json"
             found.append((run.parent.name, int(run.name[4:]), steps[max(steps)], cached))
     if not found:

@@ -270,3 +270,14 @@ def test_image_downsample_is_the_encoder_on_average_pooled_frames() -> None:
     torch.testing.assert_close(a, b)
     with pytest.raises(ValueError, match="image_downsample=3 must divide"):
         BlindfoldedBCPolicy(make_config(size=16, image_downsample=3))
+
+
+def test_feature_norm_hands_the_gru_unit_scale_features() -> None:
+    policy = BlindfoldedBCPolicy(make_config(state_dim=3, feature_norm=True))
+    seq = obs_sequence(policy.config, 1, seed=0)[0]
+    with torch.no_grad():
+        feats = policy.model.encode({k: v * 50 for k, v in seq.items()}, 2, 1)  # inputs far off unit scale
+    torch.testing.assert_close(feats.mean(dim=-1), torch.zeros(2, 1), atol=1e-5, rtol=0)
+    torch.testing.assert_close(feats.std(dim=-1, unbiased=False), torch.ones(2, 1), atol=1e-3, rtol=0)
+    plain = BlindfoldedBCPolicy(make_config(state_dim=3))
+    assert not any("feature_norm" in k for k in plain.state_dict())  # off: old checkpoints load unchanged

@@ -64,6 +64,8 @@ class BlindfoldedBCConfig(PreTrainedConfig):
     """Output size of the MLP over the concatenated state vectors (`observation.state`, ...)."""
     gru_layers: int = 1
     """Number of stacked GRU layers (paper: 1)."""
+    feature_norm: bool = False
+    """LayerNorm over each step's features (all cameras and the state MLP) before the GRU."""
     channels_last: bool = True
     """Run the image encoder on NHWC (channels-last) tensors. Same network and weights; on the CPU the IMPALA
     encoder's max-pools and small convolutions run about 2x faster forward, 1.4x forward+backward than NCHW."""

@@ -63,6 +63,8 @@ class BlindfoldedBCModel(nn.Module):
             self.state_encoder = StateEncoder(sum(self.state_dims), config.state_embed_dim)
             in_dim += config.state_embed_dim
 
+        # LayerNorm over the per-step features: the GRU then sees unit-scale inputs from the first step on.
+        self.feature_norm = nn.LayerNorm(in_dim) if config.feature_norm else nn.Identity()
         self.gru = nn.GRU(in_dim, config.hidden_dim, num_layers=config.gru_layers, batch_first=True)
         self.categorical = config.action_head == "categorical"
         self.action_dim = int(config.action_feature.shape[0])
@@ -88,7 +90,7 @@ class BlindfoldedBCModel(nn.Module):
         if self.state_encoder is not None:
             states = [batch[k].reshape(b, t, d).to(torch.float32) for k, d in zip(self.state_keys, self.state_dims)]
             parts.append(self.state_encoder(torch.cat(states, dim=-1)))
-        return torch.cat(parts, dim=-1)
+        return self.feature_norm(torch.cat(parts, dim=-1))
 
     def unroll(self, x: Tensor, valid: Tensor | None, h0: Tensor | None = None) -> tuple[Tensor, Tensor]:
         """Run the GRU over `(B, T, E)` from `h0` (None: zeros); invalid (padded) steps neither read nor update the
