@@ -25,7 +25,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [  # lowest first
     ("experts", ("experts",)),
     ("recording", ("record",)),
     ("lerobot-record plugins", ("teleop", "robots")),
-    ("analysis and drivers", ("metrics", "experiments", "demo", "tools")),
+    ("analysis and drivers", ("metrics", "experiments", "demo", "tools", "serve")),
 ]
 FORBIDDEN_IN_SIMULATORS = ("torch", "lerobot", "draccus", "torchvision")
 LAYER_OF = {unit: i for i, (_, units) in enumerate(LAYERS) for unit in units}
