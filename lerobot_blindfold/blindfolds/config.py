@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 
 import draccus
 from lerobot.processor import DataProcessorPipeline, ProcessorStep
 
-from .steps import HoleMaskBlindfold, LocalViewBlindfold, NoBlindfold, NoiseBlindfold
+from .markers import COVERS, FALLBACKS, SIM_WRIST_CAMERAS, SIM_WRIST_FOVY, load_board, load_calibration
+from .steps import HoleMaskBlindfold, LocalViewBlindfold, MarkerHoleMaskBlindfold, NoBlindfold, NoiseBlindfold
 
 # The authors' GUI: radius = min(h, w) // 8 (maze) and // 6 (heist) on the 512 px render.
 DEFAULT_RADIUS = {"maze": 1 / 8, "heist": 1 / 6}
@@ -50,9 +52,11 @@ class LocalViewConfig(BlindfoldConfig):
     """Visible disc radius as a fraction of the frame width; None: 1/8 for maze, 1/6 for heist (the authors' GUI)."""
 
     def __post_init__(self) -> None:
-        if self.radius is not None and not self.radius > 0:
-            raise ValueError(f"--blindfold.radius={self.radius!r} must be > 0 (a fraction of the frame width), or "
-                             "left out for the game's default")
+        # inf would be stored as Infinity in meta/blindfold.json, which is not JSON; a disc wider than the frame
+        # (e.g. 10) already hides nothing.
+        if self.radius is not None and not (math.isfinite(self.radius) and self.radius > 0):
+            raise ValueError(f"--blindfold.radius={self.radius!r} must be a finite number > 0 (a fraction of the "
+                             "frame width), or left out for the game's default")
 
     def steps(self, game: str) -> list[ProcessorStep]:
         if self.radius is None and game not in DEFAULT_RADIUS:
@@ -90,6 +94,87 @@ class HoleMaskConfig(BlindfoldConfig):
         if game != "peg":
             raise ValueError(f"hole_mask is for the peg insertion env, not {game!r}; use local_view or noise")
         steps: list[ProcessorStep] = [HoleMaskBlindfold()]
+        if self.max_noise:
+            steps.append(NoiseBlindfold(max_noise=self.max_noise))
+        return steps
+
+
+@BlindfoldConfig.register_subclass("marker_hole_mask")
+@dataclass
+class MarkerHoleMaskConfig(BlindfoldConfig):
+    """The hole mask from fiducial markers on the board: a real robot's cameras, or the sim with
+    ``--env.board_markers=true`` (see ``blindfolds/markers.py``)."""
+
+    board: str | None = None
+    """YAML board description (markers and the hole's disc); None: the sim board, as printed by
+    ``lerobot-blindfold-calibrate sheet``."""
+    calibration: str | None = None
+    """YAML intrinsics per camera, written by ``lerobot-blindfold-calibrate camera``."""
+    fovy_deg: float | None = None
+    """Instead of a calibration: a distortion-free pinhole of this vertical field of view for every camera (in
+    the peg sim for its wrist cameras only); left out in the peg sim, their 60 deg."""
+    margin_mm: float = 0.5
+    """Painted beyond the hole's disc (mm on the board); raise it for a rougher calibration."""
+    margin_px: float = 1.0
+    """And this many pixels more (corner noise, pixel edges)."""
+    hold_frames: int = 3
+    """Frames without a pose that reuse the last pose before the fallback."""
+    hold_growth_mm: float = 15.0
+    """The margin grows this much per frame without a pose (the camera moves meanwhile): sized for the sim's
+    fastest descent at 10 frames/s, which moves the disc by up to 11.6 mm a frame; at 30 fps a third will do."""
+    fallback: str = "frame"
+    """After hold_frames (or before any pose): "frame" paints the whole frame, "board" the board's disc."""
+    min_markers: int = 2
+    """Markers needed for a pose (a lone small marker's pose can flip between two solutions; more pin it)."""
+    max_reproj_px: float = 2.0
+    """A pose whose marker corners reproject farther than this (RMS, px) is not trusted."""
+    cover: str = "disc_and_markers"
+    """"disc_and_markers" also paints the markers (they turn with the board and would tell the hole's yaw);
+    "disc": the hole's disc only."""
+    max_noise: int = 0
+    """Optional noise on top of the mask (0: none)."""
+
+    def __post_init__(self) -> None:
+        if self.cover not in COVERS:
+            raise ValueError(f"--blindfold.cover={self.cover!r} is not valid; choose one of {list(COVERS)}")
+        if self.fallback not in FALLBACKS:
+            raise ValueError(f"--blindfold.fallback={self.fallback!r} is not valid; choose one of {list(FALLBACKS)}")
+        if self.calibration is not None and self.fovy_deg is not None:
+            raise ValueError("give --blindfold.calibration or --blindfold.fovy_deg, not both")
+        if not 0 <= self.max_noise <= 255:
+            raise ValueError(f"--blindfold.max_noise={self.max_noise!r} must be in [0, 255]")
+        # Checked here, so that a bad flag stops the command line before any robot or dataset is touched.
+        for name in ("margin_mm", "margin_px", "hold_frames", "hold_growth_mm"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"--blindfold.{name}={getattr(self, name)!r} must be >= 0")
+        if not self.min_markers >= 1:
+            raise ValueError(f"--blindfold.min_markers={self.min_markers!r} must be >= 1 (markers for a pose)")
+        if not self.max_reproj_px > 0:
+            raise ValueError(f"--blindfold.max_reproj_px={self.max_reproj_px!r} must be > 0 (pixels)")
+        if self.fovy_deg is not None and not 0 < self.fovy_deg < 180:
+            raise ValueError(f"--blindfold.fovy_deg={self.fovy_deg!r} must be in (0, 180) degrees")
+
+    def steps(self, game: str) -> list[ProcessorStep]:
+        if game in ("maze", "heist"):
+            raise ValueError(f"marker_hole_mask is for the peg board (sim or real robot), not {game!r}; "
+                             "use local_view or noise")
+        cameras, fovy, fovy_keys = None, self.fovy_deg, None
+        if game == "peg":
+            # Only the sim's wrist cameras have this field of view; anything else (the front render) has no
+            # intrinsics and is painted whole: a wrong lens would place the disc off the hole.
+            fovy_keys = list(SIM_WRIST_CAMERAS)
+        if self.calibration is not None:
+            cameras = {k: v.to_dict() for k, v in load_calibration(self.calibration).items()}
+        elif fovy is None and game == "peg":
+            fovy = SIM_WRIST_FOVY  # the sim's wrist cameras, exactly
+        elif fovy is None:
+            raise ValueError("marker_hole_mask needs the cameras' intrinsics: --blindfold.calibration=FILE (from "
+                             "`lerobot-blindfold-calibrate camera`) or --blindfold.fovy_deg=DEG")
+        steps: list[ProcessorStep] = [MarkerHoleMaskBlindfold(
+            board=load_board(self.board).to_dict(), cameras=cameras, fovy_deg=fovy, fovy_keys=fovy_keys,
+            margin_mm=self.margin_mm, margin_px=self.margin_px, hold_frames=self.hold_frames,
+            hold_growth_mm=self.hold_growth_mm, fallback=self.fallback, min_markers=self.min_markers,
+            max_reproj_px=self.max_reproj_px, cover=self.cover)]
         if self.max_noise:
             steps.append(NoiseBlindfold(max_noise=self.max_noise))
         return steps

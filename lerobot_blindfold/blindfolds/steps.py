@@ -7,6 +7,7 @@ Images are HxWx3 uint8 NumPy arrays (the operator's views); ``image_keys=None`` 
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -14,6 +15,9 @@ import numpy as np
 from lerobot.configs.types import PipelineFeatureType, PolicyFeature
 from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry
 
+from lerobot_blindfold.peg.board_markers import SIM_BOARD, MarkerBoard
+
+from .markers import Intrinsics, MarkerHoleMasker, MaskResult
 from .masks import add_noise, fill_mask, local_view
 
 
@@ -146,3 +150,96 @@ class HoleMaskBlindfold(_Blindfold):
 
     def get_config(self) -> dict[str, Any]:
         return {"fill": list(self.fill), "mask_suffix": self.mask_suffix, "image_keys": self.image_keys}
+
+
+@ProcessorStepRegistry.register("blindfold_marker_hole_mask")
+@dataclass
+class MarkerHoleMaskBlindfold(_Blindfold):
+    """The hole mask from the board's fiducial markers (``markers.py``): any camera, no segmentation needed.
+
+    Per camera image: detect the markers, estimate the board pose, paint the hole's disc (and the marker
+    squares); when no pose is found, hold the last one for a few frames, then paint the whole frame (or the
+    board's disc). An image it has no intrinsics for is painted whole: without them the disc cannot be placed.
+    Sim masks (``<cam>.hole_mask``) in the observation are dropped unread, so the real path is what runs.
+    """
+
+    board: dict[str, Any] | None = None
+    """The board description (``MarkerBoard.to_dict``); None: the sim board (``peg.board_markers.SIM_BOARD``)."""
+    cameras: dict[str, dict[str, Any]] | None = None
+    """Per image key, calibrated intrinsics (``markers.Intrinsics.to_dict``)."""
+    fovy_deg: float | None = None
+    """For image keys without calibrated intrinsics (and in ``fovy_keys``): a distortion-free pinhole with this
+    vertical field of view, centred (MuJoCo's cameras)."""
+    fovy_keys: list[str] | None = None
+    """Image keys ``fovy_deg`` applies to; None: every key."""
+    margin_mm: float = 0.5
+    margin_px: float = 1.0
+    hold_frames: int = 3
+    hold_growth_mm: float = 15.0
+    fallback: str = "frame"
+    min_markers: int = 2
+    max_reproj_px: float = 2.0
+    cover: str = "disc_and_markers"
+    fill: tuple[int, int, int] = (0, 0, 0)
+    """RGB colour painted over the hole."""
+    image_keys: list[str] | None = None
+    """Frames to mask; None: every HxWx3 uint8 array in the observation."""
+    mask_suffix: str = ".hole_mask"
+    """Sim masks with this suffix are dropped from the operator's observation (never used)."""
+    _maskers: dict[str, Any] = field(default_factory=dict, init=False, repr=False)
+    last: dict[str, Any] = field(default_factory=dict, init=False, repr=False)
+    """Per image key, the last frame's ``markers.MaskResult`` (status, markers seen, pose): for tests and logs."""
+
+    def __post_init__(self) -> None:
+        self._board = SIM_BOARD if self.board is None else MarkerBoard.from_dict(dict(self.board))
+        self.fill = tuple(int(c) for c in self.fill)
+        self._new_masker(Intrinsics.from_fovy(60.0, 64, 64))  # checks every setting now, before any frame
+        self._maskers = {}
+        self.last = {}
+
+    def reset(self) -> None:
+        for masker in self._maskers.values():
+            if masker is not None:
+                masker.reset()
+
+    def _masker(self, key: str, frame: np.ndarray) -> MarkerHoleMasker | None:
+        if key not in self._maskers:
+            if self.cameras and key in self.cameras:
+                intrinsics = Intrinsics.from_dict(self.cameras[key])
+            elif self.fovy_deg is not None and (self.fovy_keys is None or key in self.fovy_keys):
+                intrinsics = Intrinsics.from_fovy(self.fovy_deg, frame.shape[1], frame.shape[0])
+            else:
+                logging.warning("marker_hole_mask has no intrinsics for camera %r (calibrated: %s): its frames are "
+                                "painted whole", key, sorted(self.cameras or {}))
+                intrinsics = None
+            self._maskers[key] = None if intrinsics is None else self._new_masker(intrinsics)
+        return self._maskers[key]
+
+    def _new_masker(self, intrinsics: Intrinsics) -> MarkerHoleMasker:
+        return MarkerHoleMasker(
+            self._board, intrinsics, margin_mm=self.margin_mm, margin_px=self.margin_px,
+            hold_frames=self.hold_frames, hold_growth_mm=self.hold_growth_mm, fallback=self.fallback,
+            min_markers=self.min_markers, max_reproj_px=self.max_reproj_px, cover=self.cover)
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        for key in [k for k in observation if isinstance(k, str) and k.endswith(self.mask_suffix)]:
+            del observation[key]
+        for key in _image_keys(observation, self.image_keys):
+            frame = observation[key]
+            masker = self._masker(key, frame)
+            if masker is None:
+                result = MaskResult(np.ones(frame.shape[:2], dtype=bool), "no_intrinsics", 0, None)
+            else:
+                result = masker.mask(frame)
+            self.last[key] = result
+            observation[key] = fill_mask(frame, result.mask, self.fill)
+        return observation
+
+    def get_config(self) -> dict[str, Any]:
+        return {
+            "board": self._board.to_dict(), "cameras": self.cameras, "fovy_deg": self.fovy_deg,
+            "fovy_keys": self.fovy_keys, "margin_mm": self.margin_mm, "margin_px": self.margin_px,
+            "hold_frames": self.hold_frames, "hold_growth_mm": self.hold_growth_mm, "fallback": self.fallback,
+            "min_markers": self.min_markers, "max_reproj_px": self.max_reproj_px, "cover": self.cover,
+            "fill": list(self.fill), "image_keys": self.image_keys, "mask_suffix": self.mask_suffix,
+        }

@@ -98,6 +98,9 @@ class BlindfoldPegEnv(EnvConfig):
     """"round": a disc 120 mm across, so nothing the hole mask leaves visible tells the hole's yaw (the default:
     a true blindfold); "square": a 120 mm square turned with the hole, whose edges give the yaw away, as the
     paper's square 3D-printed board in its bin would to its operator."""
+    board_markers: bool = False
+    """Print the sim board's eight ArUco markers on the board, for ``--blindfold.type=marker_hole_mask`` (the
+    real-robot hole mask, tested here against the segmentation); use wrist images of 256 px or more."""
     features: dict[str, PolicyFeature] = field(default_factory=_features)
     features_map: dict[str, str] = field(default_factory=_features_map)
 
@@ -146,6 +149,9 @@ class BlindfoldPegEnv(EnvConfig):
             "hole_yaw_deg": self.hole_yaw_deg,
             "success_depth_mm": self.success_depth_mm,
             "board": self.board,
+            # Only when set: a new key in every description would make existing datasets refuse to resume and
+            # the experiment's cached runs look changed.
+            **({"board_markers": True} if self.board_markers else {}),
         }
 
     def make_suite(self, shapes: tuple[str, ...], n_envs: int, use_async_envs: bool = False) -> gym.vector.VectorEnv:

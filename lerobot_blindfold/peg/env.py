@@ -25,6 +25,8 @@ xy uniform in a ``reset_xy_box_mm`` (5 mm) square box over the hole, its yaw uni
 +-hole_yaw_deg. A model holding several shapes behaves exactly as a single-shape one for the active shape.
 ``board="round"`` (default) is a disc 120 mm across, so nothing around the hole mask tells the hole's yaw;
 ``"square"`` is a 120 mm square turned with the hole, whose edges give the yaw away to a masked operator.
+``board_markers=True`` prints ``board_markers.SIM_BOARD``'s eight ArUco markers on the board (for the
+marker-based hole mask, the real-robot path, tested against the segmentation mask).
 
 Reward 1.0 on the step the tip is ``success_depth_mm`` (15 mm, half the hole depth) below the board top, which
 only an aligned peg reaches; that step terminates with ``info["is_success"] = True``. Episodes are truncated
@@ -108,6 +110,7 @@ class PegInsertionEnv(gym.Env):
         hole_yaw_deg: float = 0.0,
         success_depth_mm: float = 15.0,
         board: str = "round",
+        board_markers: bool = False,
     ) -> None:
         self.shapes = _parse_shapes(shape, shapes)
         if not 0.05 <= clearance_mm <= 3.0:
@@ -142,8 +145,9 @@ class PegInsertionEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": self.control_hz}
 
         self.board = board
+        self.board_markers = bool(board_markers)
         self.scene: SceneModel = build_scene(self.shapes, self.clearance, max(self.image_size, self.render_size),
-                                             board)
+                                             board, self.board_markers)
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         self._activate(self.shapes[0])

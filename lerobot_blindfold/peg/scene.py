@@ -32,6 +32,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .controller import GAINS, add_impedance_actuators  # noqa: E402
+from .board_markers import MARKER_LIFT, marker_cell_mesh  # noqa: E402
 from .meshes import board_visual_meshes, prism_vertices  # noqa: E402
 from .shapes import BOARD_HEIGHT, SHAPES, board_outline, board_pieces, get_shape, hole_outline  # noqa: E402
 
@@ -293,7 +294,8 @@ def _add_shape(spec: mujoco.MjSpec, grip: mujoco.MjsBody, board: mujoco.MjsBody,
 
 
 @functools.lru_cache(maxsize=8)
-def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int, board_kind: str) -> SceneModel:
+def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int, board_kind: str,
+              board_markers: bool = False) -> SceneModel:
     outline = board_outline(board_kind)
     spec = mujoco.MjSpec.from_file(str(gym_hil_assets() / "panda.xml"))
     spec.modelname = "lerobot_blindfold_peg"
@@ -339,6 +341,12 @@ def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int, board_k
                         quat=look_at_quat(np.array(mount), np.array(WRIST_LOOK_AT), _wrist_up(np.array(mount))))
 
     shape_parts = {name: _add_shape(spec, grip, board, name, clearance, outline) for name in shapes}
+    if board_markers:
+        # The markers' black cells as one drawn-only mesh on the board top (a texture's image without texture
+        # coordinates), outside the slot's disc: the hole mask's segmentation is unchanged.
+        verts, faces = marker_cell_mesh(z=BOARD_HEIGHT + MARKER_LIFT)
+        _add_mesh_geom(spec, board, "board_markers", verts, faces, rgba=(0.0, 0.0, 0.0, 1.0),
+                       group=VISIBLE_GROUP, contype=0, conaffinity=0)
 
     add_impedance_actuators(spec, site="tcp", refsite="target", gains=GAINS)
     model = spec.compile()
@@ -378,14 +386,15 @@ def _compiled(shapes: tuple[str, ...], clearance: float, max_image: int, board_k
 
 
 def build_scene(shapes: tuple[str, ...] | list[str], clearance: float, max_image: int = 128,
-                board: str = "round") -> SceneModel:
-    """A scene holding ``shapes`` (first one active) on a ``board`` ("round" or "square") board. The compiled
-    model is cached; each call gets a copy (activation writes into the model, so two envs must never share one)."""
+                board: str = "round", board_markers: bool = False) -> SceneModel:
+    """A scene holding ``shapes`` (first one active) on a ``board`` ("round" or "square") board, with
+    ``board_markers.SIM_BOARD``'s ArUco markers printed on it if ``board_markers``. The compiled model is
+    cached; each call gets a copy (activation writes into the model, so two envs must never share one)."""
     shapes = tuple(shapes)
     bad = [s for s in shapes if s not in SHAPES]
     if bad or not shapes:
         raise ValueError(f"shapes={list(shapes)!r} is not valid; choose one or more of {list(SHAPES)}")
-    base = _compiled(shapes, float(clearance), int(max_image), board)
+    base = _compiled(shapes, float(clearance), int(max_image), board, bool(board_markers))
     scene = copy.copy(base)
     scene.model = copy.deepcopy(base.model)
     scene.activate(shapes[0])

@@ -49,7 +49,8 @@ class BlindfoldedRobotConfig(RobotConfig):
     inner: InnerRobotConfig  # an instance of a RobotConfig subclass (see InnerRobotConfig)
     """The robot being driven (any registered robot type but this one)."""
     blindfold: BlindfoldConfig = field(default_factory=LocalViewConfig)
-    """What the operator may see: local_view (maze, heist), noise (any camera), hole_mask (the peg sim), none."""
+    """What the operator may see: local_view (maze, heist), noise (any camera), hole_mask (the peg sim),
+    marker_hole_mask (the hole placed from ArUco markers on the board: the peg sim or a real robot), none."""
     center: tuple[float, float] = (0.5, 0.5)
     """Centre of the local_view disc, (row, col) as fractions of the image, for robots that do not report where
     the agent is (a real camera); a sim game reports its agent instead."""

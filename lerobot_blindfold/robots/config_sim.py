@@ -64,3 +64,6 @@ class BlindfoldSimHeistRobotConfig(_SimGameConfig):
     """Procgen heist: a 64x64 camera ``pixels`` and a float ``action`` (a Procgen index, 0-8)."""
 
     game = "heist"
+
+
+from . import config_sim_peg  # noqa: E402, F401  (registers --robot.type=blindfold_sim_peg with the plugin's import)
