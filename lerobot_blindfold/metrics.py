@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,14 @@ import numpy as np
 
 from lerobot_blindfold.peg.shapes import quat_yaw
 from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv, MazeEnv
-from lerobot_blindfold.record.journal import META_FILE, discarded_attempts
+from lerobot_blindfold.record.journal import (
+    JOURNAL_DIR,
+    SNAPSHOT_DIR,
+    check_consistent,
+    discarded_attempts,
+    os_error_line,
+    read_meta,
+)
 
 
 def visitation(cells: list[tuple[int, int]], accessible: int) -> dict[str, float]:
@@ -63,11 +71,43 @@ def yaw_exploration(yaw: np.ndarray) -> dict[str, float]:
     return {"coverage": float(np.abs(steps).sum() / (2 * np.pi)), "entropy": float(-(p * np.log2(p)).sum())}
 
 
-def _peg_rows(root: Path) -> list[dict[str, Any]]:
+def _frames(root: Path, columns: list[str]) -> Any:
+    """The data files' ``columns`` as one pandas frame; a file that cannot give them is named."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pq.read_table(sorted((root / "data").rglob("*.parquet")),
-                          columns=["episode_index", "observation.state"]).to_pandas()
+    tables = []
+    for path in sorted((root / "data").rglob("*.parquet")):
+        try:
+            tables.append(pq.read_table(path, columns=columns))
+        except Exception as err:  # noqa: BLE001  (pyarrow raises several kinds for a torn or foreign file)
+            raise ValueError(f"cannot read {root}: {path.relative_to(root)} is unreadable ({err})") from None
+    return pa.concat_tables(tables).to_pandas()
+
+
+def check_dataset(root: Path) -> dict[str, Any]:
+    """The meta of the dataset at ``root`` once it passed the recorder's own checks (blindfold.json as recorded,
+    parquet footers, row counts against info.json, one blindfold.json row per episode) and holds every episode
+    its recording finished; a ValueError naming the damaged file or the missing step otherwise."""
+    meta = read_meta(root, action="read")
+    if (root / SNAPSHOT_DIR).exists():
+        raise ValueError(f"cannot read {root}: an append to it was interrupted ({SNAPSHOT_DIR}/ is there); rerun "
+                         "its recording with --resume=true to roll it back and redo it")
+    pending = sorted((root / JOURNAL_DIR).glob("*.npz"))
+    if pending:
+        raise ValueError(f"cannot read {root}: {len(pending)} finished episodes are in {JOURNAL_DIR}/ but not in "
+                         "the dataset (its recording stopped or is running); rerun it with --resume=true to add them")
+    check_consistent(root, len(meta["episodes"]), action="read")
+    game = meta["env"].get("game")
+    if game not in ("maze", "heist", "peg"):
+        raise ValueError(f"{root} holds a {game!r} dataset; exploration metrics are for maze, heist and peg")
+    if not meta["episodes"]:
+        raise ValueError(f"cannot read {root}: it holds no episodes")
+    return meta
+
+
+def _peg_rows(root: Path) -> list[dict[str, Any]]:
+    table = _frames(root, ["episode_index", "observation.state"])
     rows = []
     for ep, frame in table.groupby("episode_index", sort=True):
         state = np.stack(frame["observation.state"].to_numpy())
@@ -76,13 +116,14 @@ def _peg_rows(root: Path) -> list[dict[str, Any]]:
 
 
 def dataset_metrics(root: Path) -> dict[str, Any]:
-    """Metrics of every episode of a lerobot-blindfold dataset, and their summary."""
-    meta = json.loads((root / "meta" / META_FILE).read_text())
+    """Metrics of every episode of a lerobot-blindfold dataset, and their summary (``check_dataset`` first)."""
+    meta = check_dataset(root)
     env_meta = meta["env"]
     game = env_meta["game"]
-    if game not in ("maze", "heist", "peg"):
-        raise ValueError(f"{root} holds a {game!r} dataset; exploration metrics are for maze, heist and peg")
     rows = _peg_rows(root) if game == "peg" else _game_rows(root, env_meta)
+    if len(rows) != len(meta["episodes"]):  # the counts agree, so the frames are labelled with other episodes
+        raise ValueError(f"cannot read {root}: data/ holds {len(rows)} episodes but meta/info.json counts "
+                         f"{len(meta['episodes'])}")
     summary = {
         key: (float(np.mean([r[key] for r in rows])), float(np.std([r[key] for r in rows])))
         for key in ("steps", "coverage", "entropy")
@@ -107,13 +148,13 @@ def _success_rate(root: Path, meta: dict[str, Any]) -> float:
 
 
 def _game_rows(root: Path, env_meta: dict[str, Any]) -> list[dict[str, Any]]:
-    import pyarrow.parquet as pq
-
     game = env_meta["game"]
     env_cls = MazeEnv if game == "maze" else HeistEnv
+    missing = [k for k in ("distribution_mode", "use_backgrounds") if k not in env_meta]
+    if missing:
+        raise ValueError(f"cannot read {root}: meta/blindfold.json's env has no {missing[0]!r}")
     env = env_cls(distribution_mode=env_meta["distribution_mode"], use_backgrounds=env_meta["use_backgrounds"])
-    table = pq.read_table(sorted((root / "data").rglob("*.parquet")),
-                          columns=["episode_index", "action", "level_seed"]).to_pandas()
+    table = _frames(root, ["episode_index", "action", "level_seed"])
     rows = []
     for ep, frame in table.groupby("episode_index", sort=True):
         actions = frame["action"].to_numpy()
@@ -140,18 +181,28 @@ def markdown_table(results: list[dict[str, Any]]) -> str:
 
 
 def run(argv: list[str] | None = None) -> list[dict[str, Any]]:
-    """Parse ``argv``, print the table, return the results."""
+    """Parse ``argv``, print the table, return the results. A damaged or incomplete dataset, or a --json that
+    cannot be written, ends in one ``error:`` line naming it (SystemExit), before any table is printed."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("roots", nargs="+", type=Path, help="dataset directories written by lerobot-blindfold-record")
     ap.add_argument("--json", type=Path, default=None, help="also write the results (with per-episode rows) here")
     args = ap.parse_args(argv)
-    for root in args.roots:
-        if not (root / "meta" / META_FILE).is_file():
-            raise SystemExit(f"error: {root} is not a lerobot-blindfold dataset (no meta/{META_FILE})")
-    results = [dataset_metrics(root) for root in args.roots]
+    try:
+        if args.json is not None:
+            folder = args.json.parent
+            if args.json.is_dir() or not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+                what = "is a folder" if args.json.is_dir() else f"cannot be written ({folder} is no writable folder)"
+                raise ValueError(f"--json={args.json} {what}; choose a file in an existing folder")
+        for root in args.roots:  # every dataset checked before the first one is read at length
+            check_dataset(root)
+        results = [dataset_metrics(root) for root in args.roots]
+        if args.json is not None:
+            args.json.write_text(json.dumps(results, indent=1))
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
+    except OSError as err:  # ours carry their sentence (no meta/blindfold.json); the system's name their path
+        raise SystemExit(f"error: {os_error_line(err)}") from None
     print(markdown_table(results))
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
     return results
 
 

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import json
+import re
+import shutil
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoBlindfoldConfig
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
@@ -65,3 +71,73 @@ def test_success_rate_counts_the_attempts_that_were_not_kept(tmp_path) -> None:
     (m,) = run([str(root)])
     assert 0 < m["episodes"] < 15  # some levels need more than 10 steps
     assert np.isclose(m["success"], m["episodes"] / 15)
+
+
+# -- issue 26: metrics checks what it reads with the recorder's own checks ----------------------------------------
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("metrics") / "ds"
+    Recorder(RecordConfig(
+        env=BlindfoldMazeEnv(train_levels="0:3"), expert=InformedExpertConfig(), blindfold=NoBlindfoldConfig(),
+        dataset=RecordDatasetConfig(root=str(root)), progress=False,
+    )).run()
+    return root
+
+
+def _cut(path: Path, size: int) -> None:
+    path.write_bytes(path.read_bytes()[:size])
+
+
+def _drop_episode_row(root: Path) -> None:
+    meta = json.loads((root / "meta" / "blindfold.json").read_text())
+    meta["episodes"].pop()
+    (root / "meta" / "blindfold.json").write_text(json.dumps(meta))
+
+
+def _data_file(root: Path) -> Path:
+    return sorted((root / "data").rglob("*.parquet"))[0]
+
+
+DAMAGES = {  # what is done to a copy of a sound dataset -> the one line that must name it
+    "truncated data parquet": (lambda r: _cut(_data_file(r), _data_file(r).stat().st_size // 2),
+                               r"data/chunk-000/file-000.parquet is unreadable"),
+    "deleted data file": (lambda r: _data_file(r).unlink(), r"data/ holds 0 rows but meta/info.json says total_frames="),
+    "garbage blindfold.json": (lambda r: (r / "meta" / "blindfold.json").write_text("{garbage"),
+                               r"meta/blindfold.json is not valid JSON"),
+    "blindfold.json of another shape": (lambda r: (r / "meta" / "blindfold.json").write_text("[1, 2]"),
+                                        r"meta/blindfold.json has no 'env' dict"),
+    "deleted info.json": (lambda r: (r / "meta" / "info.json").unlink(), r"meta/info.json is missing"),
+    "blindfold.json lists 2 of 3": (_drop_episode_row,
+                                    r"meta/blindfold.json lists 2 episodes but meta/info.json says total_episodes=3"),
+    "episodes parquet cut to 100 bytes": (
+        lambda r: _cut(sorted((r / "meta" / "episodes").rglob("*.parquet"))[0], 100),
+        r"meta/episodes/chunk-000/file-000.parquet is unreadable"),
+    "episodes only in the journal": (lambda r: (r / ".journal" / "5-r000.npz").write_bytes(b""),
+                                     r"1 finished episodes are in .journal/ but not in the dataset"),
+    "an interrupted append": (lambda r: (r / ".snapshot").mkdir(), r"an append to it was interrupted"),
+}
+
+
+@pytest.mark.parametrize("damage", list(DAMAGES))
+def test_metrics_refuses_a_damaged_dataset_in_one_line_naming_it(small_dataset, tmp_path, capsys, damage) -> None:
+    root = tmp_path / "ds"
+    shutil.copytree(small_dataset, root)
+    do, message = DAMAGES[damage]
+    do(root)
+    with pytest.raises(SystemExit) as exc:
+        run([str(small_dataset), str(root), "--json", str(tmp_path / "m.json")])
+    line = str(exc.value)
+    assert "\n" not in line and re.match(rf"error: (cannot read )?{re.escape(str(root))}(: | )", line), line
+    assert re.search(message, line), line
+    assert capsys.readouterr().out == ""  # no table, not even the sound dataset's row
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_metrics_json_into_a_missing_folder_is_refused_before_anything(small_dataset, tmp_path, capsys) -> None:
+    target = tmp_path / "missing" / "m.json"
+    with pytest.raises(SystemExit, match=rf"error: --json={re.escape(str(target))} cannot be written "
+                                         rf"\({re.escape(str(target.parent))} is no writable folder\)"):
+        run([str(small_dataset), "--json", str(target)])
+    assert capsys.readouterr().out == "" and not target.parent.exists()
+    (m,) = run([str(small_dataset), "--json", str(tmp_path / "m.json")])  # the sound dataset still reads
+    assert m["episodes"] == 3 and json.loads((tmp_path / "m.json").read_text())[0]["episodes"] == 3

@@ -34,7 +34,7 @@ from lerobot_blindfold.experiments.launch import Job, child_preexec, run_jobs
 from lerobot_blindfold.experiments.results import ScoreKind
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
-from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock
+from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock, os_error_line
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
 
 log = logging.getLogger("lerobot_blindfold.experiment")
@@ -54,8 +54,11 @@ def parse_args(argv: list[str]) -> ExperimentConfig:
             preset = arg.split("=", 1)[1]
     if preset not in PRESETS:
         raise SystemExit(f"error: --preset={preset!r} is not valid; choose one of {sorted(PRESETS)}")
+    flags = PRESETS[preset]
+    if any(a.startswith("--steps=") for a in argv) and not any(a.startswith("--epochs=") for a in argv):
+        flags = [f for f in flags if not f.startswith("--epochs=")]  # the user's --steps beats the preset's epochs
     try:
-        return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *BASE_FLAGS, *PRESETS[preset], *argv])
+        return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *BASE_FLAGS, *flags, *argv])
     except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
         if isinstance(err.__cause__, ValueError):
             raise SystemExit(f"error: {err.__cause__}") from None
@@ -66,7 +69,9 @@ class Experiment:
     def __init__(self, cfg: ExperimentConfig) -> None:
         self.cfg = cfg
         self.out = Path(cfg.output_dir or f"outputs/experiments/{cfg.preset}")
-        self.out.mkdir(parents=True, exist_ok=True)
+        if self.out.exists() and not self.out.is_dir():
+            raise ValueError(f"--output_dir={self.out} is a file, not a folder; choose another --output_dir")
+        self.out.mkdir(parents=True, exist_ok=True)  # OSError (a read-only parent): run_experiment's one line
         self.timings: dict[str, float] = {}
 
     # -- 1. demonstrations --------------------------------------------------------------------------
@@ -115,7 +120,9 @@ class Experiment:
         return epochs_to_steps(self.cfg.epochs, samples_per_epoch(dataset, self.cfg.policy), self.cfg.batch_size)
 
     def save_freq(self, steps: int) -> int:
-        return max(1, steps // self.cfg.eval_points)
+        """Checkpoint interval: `eval_points` checkpoints, the last one at the final step (rounding down would
+        add a checkpoint one interval short of the end, evaluated beside the final one for nothing)."""
+        return max(1, math.ceil(steps / self.cfg.eval_points))
 
     def train(self, arm: Arm, seed: int, dataset: Path, until: int | None = None) -> Path:
         """Train one run to step `until` (default: all its steps), continuing from its last checkpoint."""
@@ -141,9 +148,18 @@ class Experiment:
             f"--log_freq={max(1, self.save_freq(total) // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
             "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={run}",
         ]
+        last = run / "checkpoints" / "last"
+        if last.is_dir() and not last.is_symlink() and self.checkpoints(run):
+            # A copy that followed links (cp -r) made LeRobot's `last` link a directory, which lerobot-train
+            # cannot move on; it copied the newest checkpoint, so the link is made again pointing at that.
+            shutil.rmtree(last)
+            last.symlink_to(self.checkpoints(run)[max(self.checkpoints(run))].parent.name)
         if final.exists():  # an interrupted or extended run: continue from its last checkpoint to `steps`
+            # train_config.json holds the absolute output_dir and dataset.root the run was started with; both
+            # are given again here, so a copied or moved experiment folder trains into itself, not its origin.
             cmd = [*launch, f"--config_path={final / 'train_config.json'}", "--resume=true", f"--steps={steps}",
-                   f"--save_freq={self.save_freq(total)}"]
+                   f"--save_freq={self.save_freq(total)}", f"--output_dir={run}",
+                   f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}"]
         elif run.exists():
             shutil.rmtree(run)  # died before its first checkpoint: start over
         run.parent.mkdir(parents=True, exist_ok=True)
@@ -234,24 +250,46 @@ class Experiment:
             jobs.append(Job(("record", "informed"), record_job, ("informed",)))
         jobs += [Job(("record", a.name), record_job, (a.name,), after=(("record", "blindfolded"), ("record", "informed")))
                  for a in self.cfg.arm_specs if a.extended]
-        jobs += [Job(("run", a.name, seed), train_eval_job, (a.name, seed), after=(("record", a.name),), training=True)
-                 for a in self.cfg.arm_specs for seed in self.cfg.seeds]
+        jobs += [Job(("run", a.name, seed), train_eval_job, (a.name, seed), after=(("record", a.name),), training=True,
+                     cost=training_cost) for a in self.cfg.arm_specs for seed in self.cfg.seeds]
         jobs += [Job(("baseline", kind), baseline_job, (kind,)) for kind in self.cfg.baselines]
         return jobs
 
     def run(self) -> dict[str, Any]:
-        with DatasetLock(self.out):  # one driver per output folder; its stages would race otherwise
+        # One driver per output folder (its stages would race otherwise). The lock file is inside the folder and
+        # deleted on release: nothing is written beside the folder, and a copy of it carries no lock along.
+        with DatasetLock(self.out, path=self.out / ".driver.lock", holder="another lerobot-blindfold-experiment",
+                         flag="--output_dir"):
             self.check_resume()
+            self.timings = AccumulatedTimings(_earlier_timings(self.out / "results.json"))
             (self.out / "config.json").write_text(json.dumps(draccus.encode(self.cfg), indent=1))
             return self._run()
 
     def check_resume(self) -> None:
         """Everything cached in the output folder was made with its config.json: refuse a rerun whose settings
         would change what a cached stage holds, naming the field; seeds, arms, baselines and launchers may change
-        (new stages are made, old ones reused), and more --steps continues every run from its last checkpoint."""
+        (new stages are made, old ones reused), and more --steps continues every run from its last checkpoint.
+        Also refused, naming the file: a cached JSON that does not parse (the resume would stop on it later), and
+        a link that leads out of the folder (a resume writes only inside its --output_dir)."""
         path = self.out / "config.json"
         if not path.exists():
             return
+        base = self.out.resolve()
+        for folder, dirs, files in os.walk(self.out):
+            for name in dirs + files:
+                entry = Path(folder) / name
+                if entry.is_symlink() and not entry.resolve().is_relative_to(base):
+                    raise ValueError(f"cannot resume {self.out}: {entry.relative_to(self.out)} links to "
+                                     f"{entry.resolve()}, outside the folder; a resume writes only inside its "
+                                     "--output_dir (replace the link by what it points to)")
+        cached = [path, *sorted((self.out / "evals").rglob("*.json")),
+                  *sorted(self.out.glob("runs/*/*/early_stop.json"))]
+        for cache in cached:
+            try:
+                json.loads(cache.read_text())
+            except (UnicodeDecodeError, json.JSONDecodeError) as err:
+                raise ValueError(f"cannot resume {self.out}: {cache.relative_to(self.out)} is not valid JSON ({err}); "
+                                 "delete it to redo that stage") from None
         old, new = _flat(json.loads(path.read_text())), _flat(draccus.encode(self.cfg))
         for key in sorted(set(old) | set(new)):
             if key.split(".")[0] not in RESUMABLE_FIELDS and old.get(key) != new.get(key):
@@ -293,6 +331,27 @@ class Experiment:
 # cached stage holds (steps/epochs may grow: runs continue). Every other field must match the folder's config.json.
 RESUMABLE_FIELDS = {"preset", "output_dir", "parallel", "launcher", "ray", "train_launcher", "processes_per_run",
                     "seeds", "arms", "baselines", "steps", "epochs", "stop_patience"}
+
+
+class AccumulatedTimings(dict):
+    """Seconds per stage summed over every driver run into the folder: a rerun that only reuses the cache adds
+    its fraction of a second to results.json's timings_s instead of replacing the time the work took."""
+
+    def __init__(self, earlier: dict[str, float]) -> None:
+        super().__init__(earlier)
+        self.earlier = dict(earlier)
+
+    def __setitem__(self, key: str, seconds: float) -> None:
+        super().__setitem__(key, self.earlier.get(key, 0.0) + seconds)
+
+
+def _earlier_timings(results_json: Path) -> dict[str, float]:
+    """The timings_s of the folder's last results.json; none when it is missing or damaged (it is rewritten)."""
+    try:
+        timings = json.loads(results_json.read_text()).get("timings_s", {})
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return {k: float(v) for k, v in timings.items() if isinstance(v, (int, float)) and math.isfinite(v)}
 
 
 def _cli_value(value: Any) -> str:
@@ -364,6 +423,11 @@ def train_eval_job(cfg: ExperimentConfig, arm: str, seed: int, dataset: Path) ->
     return Experiment(cfg).job(_arm(cfg, arm), seed, dataset)
 
 
+def training_cost(cfg: ExperimentConfig, arm: str, seed: int, dataset: Path) -> float:
+    """A training job's expected work for the local launcher's longest-first order: its steps."""
+    return Experiment(cfg).steps(dataset)
+
+
 def baseline_job(cfg: ExperimentConfig, kind: str) -> dict[int, Any]:
     return Experiment(cfg).baseline_job(kind)
 
@@ -404,6 +468,12 @@ def run_experiment(argv: list[str] | None = None) -> dict[str, Any]:
         results = Experiment(cfg).run()
     except (ValueError, DatasetBusyError) as err:  # a refused resume or a busy folder: one line, nothing run
         raise SystemExit(f"error: {err}") from None
+    except OSError as err:  # on the user's paths (a read-only parent, a full disk): one line naming the path
+        raise SystemExit(f"error: {os_error_line(err)}") from None
+    except KeyboardInterrupt:  # the children die with the driver; every finished stage is on disk
+        print(f"error: interrupted (Ctrl-C); rerun the same command to continue {cfg.output_dir or 'the experiment'} "
+              "from what is on disk", file=sys.stderr)
+        raise SystemExit(130) from None
     results["timings_s"]["wall_s"] = time.perf_counter() - t0
     print(f"\nwall time {results['timings_s']['wall_s']:.0f} s; outputs in {results['output_dir']}")
     return results

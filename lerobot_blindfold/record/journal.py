@@ -12,7 +12,10 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
+import threading
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +38,8 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def atomic_write_json(path: Path, obj: Any) -> None:
-    _atomic_write_bytes(path, json.dumps(obj, indent=1, sort_keys=True).encode())
+    # allow_nan=False: Infinity or NaN would make a file no JSON reader accepts; fail before writing it instead.
+    _atomic_write_bytes(path, json.dumps(obj, indent=1, sort_keys=True, allow_nan=False).encode())
 
 
 class Journal:
@@ -146,54 +150,101 @@ def discarded_attempts(root: Path) -> list[dict[str, Any]]:
 
 
 class DatasetLock:
-    """One writer per dataset root: an exclusive ``fcntl.flock`` on ``<parent>/.<name>.lock``, held for the whole
-    recording (the OS drops it when the process dies, even by SIGKILL, so a stale lock never blocks a resume)."""
+    """One writer per folder: an exclusive ``fcntl.flock`` on a lock file (``<parent>/.<name>.lock`` unless ``path``
+    names another), held for the whole run. The OS drops the lock when the process dies, even by SIGKILL, so a
+    stale file never blocks a resume; the holder deletes the file as it lets go, so a finished run and a refused
+    one leave none behind. ``holder`` and ``flag`` word the refusal for the command that takes it."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: Path, path: Path | None = None, holder: str = "another recorder",
+                 flag: str = "--dataset.root") -> None:
         self.root = root
-        self.path = root.parent / f".{root.name}.lock"
-        self._fh: Any = None
+        self.path = path or root.parent / f".{root.name}.lock"
+        self.holder, self.flag = holder, flag
+        self._fd: int | None = None
 
     def __enter__(self) -> DatasetLock:
         import fcntl
 
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fh = open(self.path, "a+")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.seek(0)
-            holder = fh.read().strip() or "unknown"
-            fh.close()
-            raise DatasetBusyError(
-                f"{self.root} is being written by another recorder (pid {holder}, lock {self.path}); "
-                "wait for it to finish or choose another --dataset.root"
-            ) from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(str(os.getpid()))
-        fh.flush()
-        self._fh = fh
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)  # OSError (a read-only folder): the caller's
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+                os.close(fd)  # the file is the holder's: it stays, and we created nothing
+                raise DatasetBusyError(
+                    f"{self.root} is being written by {self.holder} (pid {pid}, lock {self.path}); "
+                    f"wait for it to finish or choose another {self.flag}"
+                ) from None
+            # A holder that let go between our open and our flock deleted the file we locked: lock the new one,
+            # or two processes would each hold a lock on a different file of the same name.
+            try:
+                if os.stat(self.path).st_ino == os.fstat(fd).st_ino:
+                    break
+            except FileNotFoundError:
+                pass
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        self._fd = fd
         return self
 
     def __exit__(self, *exc: object) -> None:
         import fcntl
 
-        fcntl.flock(self._fh, fcntl.LOCK_UN)
-        self._fh.close()
+        if self._fd is None:
+            return
+        try:  # delete while still holding it: whoever opens the name next makes a fresh file
+            os.unlink(self.path)
+        except OSError:  # gone already, or its folder became read-only: the lock is released all the same
+            pass
+        fcntl.flock(self._fd, fcntl.LOCK_UN)
+        os.close(self._fd)
+        self._fd = None
 
 
 class DatasetBusyError(RuntimeError):
     """Another process holds the dataset's lock."""
 
 
-def check_consistent(root: Path, meta_rows: int) -> None:
-    """Refuse to build on a dataset whose files disagree: every parquet file must have a readable footer, the
-    data files' rows must add up to info.json's total_frames, the episode files' to total_episodes, and
-    blindfold.json must hold one row per episode."""
+def _read_json(root: Path, rel: str, action: str) -> Any:
+    """``root/rel`` parsed, or a one-line ValueError naming the file (missing, unreadable, not JSON)."""
+    path = root / rel
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"cannot {action} {root}: {rel} is missing") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot {action} {root}: {rel} is not valid JSON ({err})") from None
+
+
+def read_meta(root: Path, action: str = "resume") -> dict[str, Any]:
+    """``meta/blindfold.json`` of the dataset at ``root``, checked to hold what the recorder writes there (the
+    settings and a row per episode); ``action`` ("resume", "read") words the refusal."""
+    rel = f"meta/{META_FILE}"
+    if not (root / rel).is_file():
+        raise FileNotFoundError(f"{root} is not a lerobot-blindfold dataset (no {rel})")
+    meta = _read_json(root, rel, action)
+    required = {"env": dict, "expert": dict, "blindfold": dict, "episodes": list}
+    for key, kind in required.items():
+        if not isinstance(meta, dict) or not isinstance(meta.get(key), kind):
+            raise ValueError(f"cannot {action} {root}: {rel} has no {key!r} {kind.__name__}; it is not a "
+                             "recording's meta")
+    if not all(isinstance(ep, dict) and {"name", "success"} <= ep.keys() for ep in meta["episodes"]):
+        raise ValueError(f"cannot {action} {root}: {rel} has an episode row without 'name' and 'success'")
+    return meta
+
+
+def check_consistent(root: Path, meta_rows: int, action: str = "resume") -> None:
+    """Refuse to build on (or read) a dataset whose files disagree: every parquet file must have a readable
+    footer, the data files' rows must add up to info.json's total_frames, the episode files' to total_episodes,
+    and blindfold.json must hold one row per episode. ``action`` ("resume", "read") words the refusal."""
     import pyarrow.parquet as pq
 
-    info = json.loads((root / "meta" / "info.json").read_text())
+    info = _read_json(root, "meta/info.json", action)
+    for key in ("total_frames", "total_episodes"):
+        if not isinstance(info, dict) or not isinstance(info.get(key), int):
+            raise ValueError(f"cannot {action} {root}: meta/info.json has no integer {key!r}")
 
     def rows(sub: str) -> int:
         total = 0
@@ -201,13 +252,64 @@ def check_consistent(root: Path, meta_rows: int) -> None:
             try:
                 total += pq.read_metadata(path).num_rows
             except Exception as err:  # noqa: BLE001  (pyarrow raises several kinds for a torn file)
-                raise ValueError(f"cannot resume {root}: {path.relative_to(root)} is unreadable ({err})") from None
+                raise ValueError(f"cannot {action} {root}: {path.relative_to(root)} is unreadable ({err})") from None
         return total
 
     for sub, key in (("data", "total_frames"), ("meta/episodes", "total_episodes")):
         found = rows(sub)
         if found != info[key]:
-            raise ValueError(f"cannot resume {root}: {sub}/ holds {found} rows but meta/info.json says {key}={info[key]}")
+            raise ValueError(f"cannot {action} {root}: {sub}/ holds {found} rows but meta/info.json says "
+                             f"{key}={info[key]}")
     if meta_rows != info["total_episodes"]:
-        raise ValueError(f"cannot resume {root}: meta/blindfold.json lists {meta_rows} episodes but meta/info.json "
+        raise ValueError(f"cannot {action} {root}: meta/{META_FILE} lists {meta_rows} episodes but meta/info.json "
                          f"says total_episodes={info['total_episodes']}")
+
+
+# -- leaving the file system as it was -----------------------------------------------------------------------
+def first_missing(path: Path) -> Path | None:
+    """The outermost of ``path`` and its ancestors that does not exist yet (what ``mkdir -p path`` would make)."""
+    missing = None
+    for folder in [path.absolute(), *path.absolute().parents]:
+        if folder.exists():
+            break
+        missing = folder
+    return missing
+
+
+def remove_made(path: Path, made: Path | None) -> None:
+    """Undo ``mkdir -p path`` up to ``made`` (``first_missing`` before it), removing only empty folders: a file
+    another process put there since keeps its folder."""
+    if made is None:
+        return
+    for folder in [path.absolute(), *path.absolute().parents]:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+        if folder == made.absolute():
+            return
+
+
+@contextmanager
+def uninterrupted() -> Iterator[None]:
+    """Hold Ctrl-C off for the block (a batch append is made whole or not at all), then deliver it. Only the main
+    thread gets signals; a recorder in a worker thread (the experiment's) runs the block as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
+
+
+def os_error_line(err: OSError) -> str:
+    """An OS error as one line naming its path: our own refusals carry their sentence, the system's a path."""
+    if err.filename is None:
+        return str(err)
+    paths = " -> ".join(str(p) for p in (err.filename, err.filename2) if p is not None)
+    return f"{paths}: {err.strerror or err}"

@@ -14,7 +14,7 @@ from lerobot_blindfold.peg.env import STATE_DIM, PegInsertionEnv
 from lerobot_blindfold.peg.mask import operator_view
 from lerobot_blindfold.peg.scene import WRIST_CAMERAS
 
-from .sources import EpisodeSpec, episode_seed
+from .sources import EpisodeSpec, Plan
 
 
 
@@ -27,6 +27,8 @@ class PegSource:
         self.cfg = env_cfg
         self.fps = int(env_cfg.fps)
         self.shapes = tuple(env_cfg.train_shape_list)
+        self.tasks = self.shapes
+        self.tasks_flag = f"--env.train_shapes={','.join(self.shapes)}"
         if env_cfg.obs_type != "pixels_agent_pos":
             raise ValueError("recording needs the wrist images: use --env.obs_type=pixels_agent_pos")
 
@@ -42,8 +44,8 @@ class PegSource:
             "next.done": {"dtype": "bool", "shape": (1,), "names": None},
         }
 
-    def plan(self, repeats: int, base_seed: int) -> list[EpisodeSpec]:
-        return [EpisodeSpec(s, r, episode_seed(base_seed, s, r)) for s in self.shapes for r in range(repeats)]
+    def plan(self, repeats: int, base_seed: int) -> Plan:
+        return Plan(self.tasks, repeats, base_seed)
 
     def make_env(self) -> PegInsertionEnv:
         return PegInsertionEnv(shapes=list(self.shapes), render_mode="rgb_array", **self.cfg.gym_kwargs)

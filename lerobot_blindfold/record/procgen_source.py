@@ -10,7 +10,7 @@ import numpy as np
 
 from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv, MazeEnv, ProcgenEnv
 
-from .sources import EpisodeSpec, episode_seed
+from .sources import EpisodeSpec, Plan
 
 
 class ProcgenSource:
@@ -21,6 +21,8 @@ class ProcgenSource:
         self.game = "maze" if env_cfg.type == "blindfold_maze" else "heist"
         self.fps = env_cfg.fps
         self.levels = env_cfg.train_range
+        self.tasks = range(self.levels.start, self.levels.stop)  # lazy: a range of a billion levels costs nothing
+        self.tasks_flag = f"--env.train_levels={self.levels}"
         if env_cfg.action_set == "reduced":
             moves = REDUCED_ACTIONS[self.game]
             self._to_env = {m: i for i, m in enumerate(moves)}
@@ -40,12 +42,8 @@ class ProcgenSource:
             "level_seed": {"dtype": "int64", "shape": (1,), "names": None},
         }
 
-    def plan(self, repeats: int, base_seed: int) -> list[EpisodeSpec]:
-        if self.levels.num_levels > 1_000_000:
-            raise ValueError(f"refusing to plan {self.levels.num_levels} levels; pass a bounded --env.train_levels")
-        return [
-            EpisodeSpec(level, r, episode_seed(base_seed, level, r)) for level in self.levels for r in range(repeats)
-        ]
+    def plan(self, repeats: int, base_seed: int) -> Plan:
+        return Plan(self.tasks, repeats, base_seed)
 
     def make_env(self) -> ProcgenEnv:
         cls = MazeEnv if self.game == "maze" else HeistEnv

@@ -10,12 +10,11 @@ blindfold configs and one row per episode. Episodes end when the env ends them; 
 only successes. Finished episodes survive a kill: rerun with ``--resume=true`` and recording continues.
 """
 
-
-
-import json
 import logging
+import math
 import os
 import shutil
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -34,17 +33,27 @@ from lerobot_blindfold.experts.config import ExpertConfig, InformedExpertConfig
 
 from .journal import (
     META_FILE,
+    SNAPSHOT_DIR,
     DatasetBusyError,
     DatasetLock,
     Journal,
     atomic_write_json,
     check_consistent,
     drop_snapshot,
+    first_missing,
+    os_error_line,
+    read_meta,
+    remove_made,
     restore_snapshot,
     take_snapshot,
+    uninterrupted,
 )
-from .v3_writer import append_episodes
 from .sources import EpisodeSpec, Source, make_source
+from .v3_writer import append_episodes
+
+MAX_EPISODES = 1_000_000
+"""The most episodes one dataset may plan. Each episode is a row of meta/blindfold.json, which every flush
+rewrites whole (a million rows: ~170 MB per flush), and a million maze episodes are already ~100 M frames."""
 
 TASKS = {
     "maze": "Find the cheese in the maze.",
@@ -111,14 +120,32 @@ def _describe(cfg: RecordConfig, source: Source) -> dict[str, Any]:
 
 
 def _first_difference(ours: Any, theirs: Any, path: str = "") -> tuple[str, Any, Any] | None:
-    """The first field (dotted path) where two descriptions differ, with both values."""
+    """The first field (dotted path) where two descriptions differ, with both values. A ``type`` is compared
+    before its settings: another --blindfold.type is that, not a difference in a field the types do not share."""
     if isinstance(ours, dict) and isinstance(theirs, dict):
-        for key in sorted(set(ours) | set(theirs), key=str):
+        for key in sorted(set(ours) | set(theirs), key=lambda k: (k != "type", str(k))):
             found = _first_difference(ours.get(key, "<missing>"), theirs.get(key, "<missing>"), f"{path}.{key}")
             if found:
                 return found
         return None
     return None if ours == theirs else (path.lstrip("."), ours, theirs)
+
+
+def _non_finite(tree: Any, path: str = "") -> tuple[str, float] | None:
+    """The first field holding inf or nan (meta/blindfold.json is JSON, which has neither), with its value."""
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            found = _non_finite(value, f"{path}.{key}")
+            if found:
+                return found
+    elif isinstance(tree, float) and not math.isfinite(tree):
+        return path.lstrip("."), tree
+    return None
+
+
+class RecordingInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped the recording; the finished episodes are in the dataset (still a KeyboardInterrupt to a
+    caller of ``Recorder.run``)."""
 
 
 class Recorder:
@@ -131,22 +158,51 @@ class Recorder:
         self.game = self.source.game
         self.description = _describe(cfg, self.source)
         self.blindfold = cfg.blindfold.pipeline(self.game)  # builds (and so validates) it before any file exists
+        bad = _non_finite(self.description)
+        if bad:
+            raise ValueError(f"--{bad[0]}={bad[1]} is not a finite number; meta/{META_FILE} could not hold it")
+        # The plan is lazy, so its length is only a product; bounding it here refuses a huge plan at once.
+        self.plan = self.source.plan(cfg.dataset.episodes_per_level, cfg.seed)
+        if self.plan.size > MAX_EPISODES:
+            raise ValueError(
+                f"refusing to plan {self.plan.size} episodes ({self.source.tasks_flag} x "
+                f"--dataset.episodes_per_level={cfg.dataset.episodes_per_level}); a dataset holds at most "
+                f"{MAX_EPISODES} (meta/{META_FILE} keeps a row per episode and each flush rewrites it): record "
+                "fewer levels or episodes per level"
+            )
 
     # -- dataset ------------------------------------------------------------------------------------
+    def _is_new(self) -> bool:
+        """Whether the recording makes a new dataset: no --dataset.root yet, or an empty folder there."""
+        return not self.root.exists() or (self.root.is_dir() and not any(self.root.iterdir()))
+
+    def _check_paths(self) -> None:
+        """Refuse, before anything is made, a --dataset.root the recording could not write (a file, a read-only
+        folder on the way or inside the dataset) rather than fail with an episode recorded or a folder left."""
+        if self.root.exists() and not self.root.is_dir():
+            raise FileExistsError(f"--dataset.root={self.root} is a file, not a folder; choose another --dataset.root")
+        if self.root.exists() and not self._is_new() and not self.cfg.resume:
+            raise FileExistsError(
+                f"{self.root} already exists; pass --resume=true to continue it or choose another --dataset.root"
+            )
+        existing = next(p for p in [self.root.parent.absolute(), *self.root.parent.absolute().parents] if p.exists())
+        folders = [existing]  # where the lock file and the dataset (or the folders above it) are made
+        if self.root.exists():
+            folders += [Path(d) for d, _, _ in os.walk(self.root)]  # every folder a resume writes into
+        for folder in folders:
+            if not folder.is_dir():
+                raise NotADirectoryError(f"cannot write {self.root}: {folder} is a file, not a folder")
+            if not os.access(folder, os.W_OK | os.X_OK):
+                raise PermissionError(f"cannot write {self.root}: {folder} is read-only; choose another "
+                                      "--dataset.root or make it writable")
+
     def _open(self) -> dict[str, Any]:
         """The dataset's meta, after checking that a resume builds on a sound dataset recorded the same way;
         a new dataset is created in a side folder and renamed into place, so a kill leaves nothing half-made."""
-        meta_path = self.root / "meta" / META_FILE
-        if self.root.exists():
-            if not self.cfg.resume:
-                raise FileExistsError(
-                    f"{self.root} already exists; pass --resume=true to continue it or choose another --dataset.root"
-                )
+        if not self._is_new():
             if restore_snapshot(self.root):
                 logging.warning("rolled back an interrupted append; its episodes are replayed from the journal")
-            if not meta_path.exists():
-                raise FileNotFoundError(f"{self.root} is not a lerobot-blindfold dataset (no meta/{META_FILE})")
-            meta = json.loads(meta_path.read_text())
+            meta = read_meta(self.root)
             diff = _first_difference(self.description, {k: meta.get(k, "<missing>") for k in self.description})
             if diff:
                 field_name, ours, theirs = diff
@@ -159,21 +215,30 @@ class Recorder:
         staging = self.root.with_name(f".{self.root.name}.creating")
         if staging.exists():  # a creation that was killed (we hold the lock: nobody else is making it)
             shutil.rmtree(staging)
-        ds = LeRobotDataset.create(
-            repo_id=self.cfg.dataset.repo_id,
-            fps=self.source.fps,
-            features=self.source.features(self.cfg.dataset.video),
-            root=staging,
-            use_videos=self.cfg.dataset.video,
-        )
-        ds.finalize()
-        meta = {**self.description, "format": 1, "episodes": []}
-        atomic_write_json(staging / "meta" / META_FILE, meta)
-        os.replace(staging, self.root)
+        try:
+            ds = LeRobotDataset.create(
+                repo_id=self.cfg.dataset.repo_id,
+                fps=self.source.fps,
+                features=self.source.features(self.cfg.dataset.video),
+                root=staging,
+                use_videos=self.cfg.dataset.video,
+            )
+            ds.finalize()
+            meta = {**self.description, "format": 1, "episodes": []}
+            atomic_write_json(staging / "meta" / META_FILE, meta)
+            os.replace(staging, self.root)  # onto an empty folder too: rename(2) replaces an empty directory
+        except BaseException:  # an error or Ctrl-C half way: leave nothing of it
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
         return meta
 
     def _flush(self, journal: Journal, meta: dict[str, Any]) -> None:
-        """Append every journaled episode to the dataset, then finalize; crash-safe through the snapshot."""
+        """Append every journaled episode to the dataset, then finalize; crash-safe through the snapshot, and
+        a Ctrl-C waits for the batch to be in (so the dataset loads as soon as the recorder has stopped)."""
+        with uninterrupted():
+            self._append(journal, meta)
+
+    def _append(self, journal: Journal, meta: dict[str, Any]) -> None:
         pending = journal.pending()
         if not pending:
             return
@@ -255,22 +320,36 @@ class Recorder:
         return arrays, info
 
     def run(self) -> dict[str, Any]:
-        with DatasetLock(self.root):
-            return self._run()
+        """Record the plan. Every check comes before the first file: a refusal leaves the file system as it was
+        (no dataset, no lock file, no folder made on the way to --dataset.root)."""
+        self._check_paths()
+        expert = self.cfg.expert.build(self.game, self.cfg.env.gym_kwargs)  # an expert the game lacks: refused here
+        env = None
+        made = first_missing(self.root.parent)
+        try:
+            env = self.source.make_env()
+            self.root.parent.mkdir(parents=True, exist_ok=True)
+            with DatasetLock(self.root):
+                return self._run(env, expert)
+        finally:
+            expert.close()
+            if env is not None:
+                env.close()
+            if not self.root.exists():  # no dataset came of it: remove the folders made on the way
+                remove_made(self.root.parent, made)
 
-    def _run(self) -> dict[str, Any]:
+    def _run(self, env: Any, expert: Any) -> dict[str, Any]:
         meta = self._open()
         journal = Journal(self.root)
         self._flush(journal, meta)  # episodes a killed run had finished
         done = {ep["name"] for ep in meta["episodes"]} | {d["name"] for d in journal.discarded()}
-        plan = [s for s in self.source.plan(self.cfg.dataset.episodes_per_level, self.cfg.seed) if s.name not in done]
-        env = self.source.make_env()
-        expert = self.cfg.expert.build(self.game, self.cfg.env.gym_kwargs)
+        todo = (spec for spec in self.plan if spec.name not in done)  # lazy, as the plan
         blindfold = self.blindfold
         frames = kept = 0
         start = time.perf_counter()
-        bar = tqdm(plan, desc=f"record {self.game} ({self.cfg.expert.type}, {self.cfg.blindfold.type})",
-                   unit="ep", disable=not self.cfg.progress)
+        bar = tqdm(todo, total=max(0, len(self.plan) - len(done)), unit="ep", disable=not self.cfg.progress,
+                   desc=f"record {self.game} ({self.cfg.expert.type}, {self.cfg.blindfold.type})")
+        interrupted = False
         try:
             since_flush = 0
             for spec in bar:
@@ -290,11 +369,23 @@ class Recorder:
                 if since_flush >= self.cfg.dataset.flush_every:
                     self._flush(journal, meta)
                     since_flush = 0
+        except KeyboardInterrupt:  # Ctrl-C: the episodes finished so far go into the dataset below
+            if (self.root / SNAPSHOT_DIR).exists():
+                # It came inside an append, so not from Ctrl-C (held off there) but raised in this thread: the
+                # dataset is half-appended, and the next start rolls it back and replays the journal.
+                raise
+            interrupted = True
         finally:
             bar.close()
-            expert.close()
-            env.close()
-        self._flush(journal, meta)
+        try:
+            self._flush(journal, meta)
+        except KeyboardInterrupt:  # a second Ctrl-C, held off until the batch was in: stop as asked
+            interrupted = True
+        if interrupted:
+            raise RecordingInterrupted(
+                f"interrupted (Ctrl-C): {self.root} holds {len(meta['episodes'])} episodes, {kept} of them from "
+                "this run; rerun the same command with --resume=true to record the rest"
+            )
         elapsed = time.perf_counter() - start
         return {"episodes": len(meta["episodes"]), "new_frames": frames, "kept": kept, "seconds": elapsed}
 
@@ -314,10 +405,20 @@ def record(cfg: RecordConfig) -> dict[str, Any]:
 
 
 def main() -> None:
+    # Every way this command ends short of a result is one line, the last of its output (config errors:
+    # lerobot_patches.plugin_errors makes LeRobot's parser print them so).
     try:
         record()
-    except (DatasetBusyError, FileExistsError, FileNotFoundError, ValueError) as err:
-        raise SystemExit(f"error: {err}") from None  # config errors: lerobot_patches.plugin_errors prints them
+    except RecordingInterrupted as err:
+        print(f"error: {err}", file=sys.stderr)
+        raise SystemExit(130) from None
+    except KeyboardInterrupt:
+        print("error: interrupted (Ctrl-C) before this run recorded an episode", file=sys.stderr)
+        raise SystemExit(130) from None
+    except (DatasetBusyError, ValueError) as err:
+        raise SystemExit(f"error: {err}") from None
+    except OSError as err:
+        raise SystemExit(f"error: {os_error_line(err)}") from None
 
 
 if __name__ == "__main__":

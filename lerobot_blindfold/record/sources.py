@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import importlib
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, overload
 
 import numpy as np
 
@@ -32,17 +33,56 @@ def episode_seed(base_seed: int, task: int | str, repeat: int) -> int:
     return zlib.crc32(f"{base_seed}/{task}/{repeat}".encode()) & 0x7FFFFFFF
 
 
+class Plan(Sequence[EpisodeSpec]):
+    """Every episode to record, in order: ``repeats`` per task, each with its own stable seed. Lazy: an episode is
+    made when it is asked for, so a plan costs nothing whatever its length (the recorder bounds the length)."""
+
+    def __init__(self, tasks: Sequence[int | str], repeats: int, base_seed: int) -> None:
+        self.tasks, self.repeats, self.base_seed = tasks, repeats, base_seed
+
+    @property
+    def size(self) -> int:
+        """How many episodes (any integer; ``len()`` of a plan is limited to what an index can hold)."""
+        return len(self.tasks) * self.repeats
+
+    def __len__(self) -> int:
+        return self.size
+
+    @overload
+    def __getitem__(self, index: int) -> EpisodeSpec: ...
+    @overload
+    def __getitem__(self, index: slice) -> list[EpisodeSpec]: ...
+    def __getitem__(self, index: int | slice) -> EpisodeSpec | list[EpisodeSpec]:
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        if index < 0:
+            index += len(self)
+        if not 0 <= index < len(self):
+            raise IndexError(f"episode {index} is outside the plan's {len(self)}")
+        task, repeat = self.tasks[index // self.repeats], index % self.repeats
+        return EpisodeSpec(task, repeat, episode_seed(self.base_seed, task, repeat))
+
+    def __iter__(self):
+        for task in self.tasks:
+            for repeat in range(self.repeats):
+                yield EpisodeSpec(task, repeat, episode_seed(self.base_seed, task, repeat))
+
+
 class Source(Protocol):
     """One env family as the recorder sees it (``procgen_source.py``, ``peg_source.py``)."""
 
     game: str
     fps: int
+    tasks: Sequence[int | str]
+    """What each episode plays (level seeds, shape names), lazy for a range of levels."""
+    tasks_flag: str
+    """The flag that chose ``tasks``, as the user wrote it (``--env.train_levels=0:200``), for messages."""
 
     def features(self, video: bool) -> dict[str, dict]:
         """The dataset's features (LeRobot's ``features`` dict); images as video when ``video``."""
 
-    def plan(self, repeats: int, base_seed: int) -> list[EpisodeSpec]:
-        """Every episode to record, in order: ``repeats`` per task, each with its own stable seed."""
+    def plan(self, repeats: int, base_seed: int) -> Plan:
+        """Every episode to record, in order: ``Plan(self.tasks, repeats, base_seed)``."""
 
     def make_env(self) -> Any:
         """A fresh gymnasium env for recording."""
