@@ -2,13 +2,16 @@
 
 Runs the same `lerobot-blindfold-experiment` twice, differing only in `--policy.train_memory`: "window" (independent
 `history`-step windows from a zero state) and "episode" (lanes walking whole demonstrations in `history`-step
-chunks, the state carried). Both encode the same frames per step (batch x history), so equal steps are equal
-compute. Each final checkpoint is then rolled out under both `--policy.rollout_memory` modes
-(`benchmarks/rollout_memory.py --from-experiment`), and one table prints training- and unseen-level success per
-arm, training memory and rollout memory. Each experiment also reports its checkpoint chosen on training levels.
+chunks, the state carried). Both encode batch x history frames per step, so equal steps are equal compute; but
+an epoch differs: a window epoch ends one window at each frame (each frame encoded `history` times), an episode
+epoch encodes each frame once. So `--epochs=E` here trains the windows E epochs and the episodes E x history
+epochs: the same steps, the same frames encoded. Each final checkpoint is then rolled out under both
+`--policy.rollout_memory` modes (`benchmarks/rollout_memory.py --from-experiment`), and one table prints
+training- and unseen-level success per arm, training memory and rollout memory. Each experiment also reports its
+checkpoint chosen on training levels.
 
-    .venv/bin/python benchmarks/train_memory.py --out outputs/benchmarks/train_memory -- \\
-        --preset=maze-quick --steps=1500 --seeds=[0,1] --eval_points=3 --parallel=1
+    .venv/bin/python benchmarks/train_memory.py --out outputs/benchmarks/train_memory --epochs=4 -- \\
+        --preset=maze-quick --seeds=[0,1,2] --eval_points=4 --parallel=1
 
 Flags after `--` go to both experiments; an existing `--out` resumes (each experiment and evaluation is cached).
 """
@@ -28,7 +31,9 @@ REPO = Path(__file__).resolve().parents[1]
 MEMORIES = ("window", "episode")
 
 
-def experiment(out: Path, memory: str, flags: list[str]) -> float:
+def experiment(out: Path, memory: str, flags: list[str], epochs: float | None, history: int) -> float:
+    if epochs is not None:  # compute-matched: see the module docstring
+        flags = [*flags, f"--epochs={epochs * (history if memory == 'episode' else 1):g}"]
     cmd = [str(Path(sys.executable).with_name("lerobot-blindfold-experiment")), *flags,
            f"--policy.train_memory={memory}", f"--output_dir={out / memory}"]
     start = time.perf_counter()
@@ -43,10 +48,15 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", type=Path, default=REPO / "outputs" / "benchmarks" / "train_memory")
     p.add_argument("--parallel", type=int, default=2, help="experiments side by side")
+    p.add_argument("--epochs", type=float, default=None, help="window epochs per arm (episodes get x history)")
+    p.add_argument("--history", type=int, default=8, help="the --policy.history the flags give (CPU presets: 8)")
     args = p.parse_args(ours)
+    if any(f.startswith("--epochs") for f in flags):
+        p.error("give --epochs before the `--` (it is scaled per training memory), not after it")
     args.out.mkdir(parents=True, exist_ok=True)
     with ThreadPoolExecutor(args.parallel) as pool:
-        walls = dict(zip(MEMORIES, pool.map(lambda m: experiment(args.out, m, flags), MEMORIES), strict=True))
+        runs = pool.map(lambda m: experiment(args.out, m, flags, args.epochs, args.history), MEMORIES)
+        walls = dict(zip(MEMORIES, runs, strict=True))
     rows = []
     for memory in MEMORIES:
         bench = args.out / "rollout" / memory

@@ -103,8 +103,10 @@ def test_presets_and_overrides() -> None:
     assert parse_args(["--preset=maze-100"]).arms == ["informed", "informed-ext", "blindfolded"]
     with pytest.raises(SystemExit, match="maze-quick"):
         parse_args(["--preset=nope"])
-    assert (cfg.policy.history, cfg.policy.hidden_dim, cfg.policy.optimizer_lr, cfg.policy.device) == (8, 128, 1e-3,
-                                                                                                        "cpu")
+    policy = cfg.policy
+    assert (policy.history, policy.hidden_dim, policy.optimizer_lr, policy.device) == (8, 256, 1e-3, "cpu")
+    assert (policy.feature_norm, policy.image_downsample, policy.train_memory) == (True, 2, "window")
+    assert parse_args(["--preset=peg-cpu"]).policy.hidden_dim == 128  # peg-cpu keeps the network it was measured with
 
 
 def test_any_policy_field_reaches_lerobot_train_unnamed_by_the_experiment() -> None:
@@ -350,3 +352,20 @@ def test_evaluation_policy_overrides(tiny_experiment, monkeypatch) -> None:
     assert built == ["window"] and suites["train_levels"]["n_episodes"] == 2
     with pytest.raises(ValueError, match="policy override 'no_such_field' is not a field of BlindfoldedBCConfig"):
         evaluate_checkpoint(ckpt, env, 2, 2, 1000, policy_overrides={"no_such_field": 1})
+
+
+@pytest.mark.parametrize("steps,points", [(1397, 4), (300, 2), (6, 1), (5, 5), (1001, 3)])
+def test_eval_points_checkpoints_exactly_the_last_at_the_final_step(tmp_path, steps, points) -> None:
+    from lerobot_blindfold.experiments.run import Experiment
+
+    exp = Experiment(parse_args(["--preset=maze-tiny", f"--output_dir={tmp_path}", f"--eval_points={points}"]))
+    freq = exp.save_freq(steps)
+    saved = {*range(freq, steps + 1, freq), steps}  # lerobot-train: every save_freq steps and at the end
+    assert len(saved) == points and max(saved) == steps
+
+
+def test_a_users_steps_beat_a_presets_epochs() -> None:
+    assert parse_args(["--preset=maze-quick"]).epochs == 4
+    cfg = parse_args(["--preset=maze-quick", "--steps=50"])
+    assert (cfg.epochs, cfg.steps) == (None, 50)
+    assert parse_args(["--preset=maze-quick", "--steps=50", "--epochs=2"]).epochs == 2

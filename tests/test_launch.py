@@ -92,3 +92,25 @@ def test_killed_ray_worker_is_retried_and_killed_driver_resumes(tmp_path) -> Non
     assert informed["final_step"] == 600 and informed["curves"]["train_levels"]["steps"] == [300, 600]
     for step in (300, 600):
         assert (out / "evals" / "informed" / "seed0" / f"{step:08d}.json").exists()
+
+
+def test_a_free_local_worker_takes_the_costliest_ready_job(tmp_path) -> None:
+    from types import SimpleNamespace
+
+    from lerobot_blindfold.experiments.launch import Job, run_local
+
+    started: list[str] = []
+
+    def work(cfg, name, *deps):
+        started.append(name)
+        return name
+
+    def steps(cfg, name, *deps):
+        return {"short": 1, "long": 3, "mid": 2}[name.split("-")[0]]
+
+    jobs = [Job(("record",), work, ("record",)), Job(("baseline",), work, ("baseline",))]
+    jobs += [Job((n,), work, (n,), after=(("record",),), cost=steps) for n in ("short-0", "short-1", "long-0", "mid-0")]
+    bar = SimpleNamespace(update=lambda: None, set_postfix_str=lambda *a, **k: None)
+    results = run_local(SimpleNamespace(parallel=1), tmp_path, jobs, bar)
+    assert started == ["record", "long-0", "mid-0", "short-0", "short-1", "baseline"]  # ties: the listed order
+    assert set(results) == {j.key for j in jobs}

@@ -52,8 +52,9 @@ class Arm:
                 radius = float(text.split("@", 1)[1])
             except ValueError:
                 radius = -1.0
-            if radius <= 0:
-                raise ValueError(f"arm {text!r}: the radius after '@' must be a positive number (e.g. blindfolded@0.1)")
+            if not (math.isfinite(radius) and radius > 0):  # nan and inf pass `radius <= 0`
+                raise ValueError(f"arm {text!r}: the radius after '@' must be a finite positive number "
+                                 "(e.g. blindfolded@0.1)")
             return cls(text, "blindfolded", radius=radius)
         if text.startswith("noise@"):
             p = text.split("@", 1)[1]
@@ -232,9 +233,17 @@ def _peg_split(k: int) -> list[str]:
     return [f"--train_shapes={','.join(TRAIN_SHAPES[:k])}", "--unseen_shapes=rest"]
 
 
-# The network and learning rate of every 2-CPU-core preset (small IMPALA, GRU of 128, 8-step windows).
-CPU_POLICY = ["--policy.history=8", "--policy.hidden_dim=128", "--policy.impala_channels=[8,16,16]",
-              "--policy.optimizer_lr=1e-3"]
+# The network and learning rate of the 2-CPU-core procgen presets: a small IMPALA on frames average-pooled to
+# 32 px (3x faster steps; maze's walls, mouse and cheese and heist's keys and locks stay visible), LayerNorm
+# before a GRU of 256 (without it the blindfolded clone's loss sat at its action prior, ln 4, for 2200 steps;
+# with it the prior is left by ~600), 8-step windows (as fast as episode chunks and not worse: README).
+CPU_POLICY = ["--policy.history=8", "--policy.hidden_dim=256", "--policy.impala_channels=[8,16,16]",
+              "--policy.optimizer_lr=1e-3", "--policy.feature_norm=true", "--policy.image_downsample=2",
+              "--policy.train_memory=window"]
+# The earlier CPU network (GRU of 128 on full 64 px frames, no LayerNorm): peg-cpu and sweep-radius were measured
+# with it (README) and keep it.
+SMALL_POLICY = ["--policy.history=8", "--policy.hidden_dim=128", "--policy.impala_channels=[8,16,16]",
+                "--policy.optimizer_lr=1e-3"]
 
 # The paper's peg protocol (400 demonstrations per training shape and expert, 24 attempts per shape, a GRU of
 # 1024 over a ResNet-10 of both wrist cameras and an MLP of the state, Gaussian head): a GPU job. The paper's
@@ -249,24 +258,27 @@ PEG_PAPER = [
 
 # Each preset is the list of flags it stands for; flags given on the command line come after and win.
 PRESETS: dict[str, list[str]] = {
-    # The README default: 2 CPU cores, <= 20 minutes after the set-up.
+    # The README default: 2 CPU cores, <= 15 minutes after the set-up; both clones competent on their training
+    # levels. Each arm trains 4 epochs of its own data (informed ~1400 steps, blindfolded ~4300: its
+    # demonstrations are 3x longer), so neither is left at its action prior. Two checkpoints (2 and 4 epochs):
+    # with 4 every run still selected its last one, and the evaluations cost ~1.5 minutes of the 15.
     "maze-quick": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
-        "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=300", "--eval_points=2", "--batch_size=16",
+        "--episodes_per_level=4", "--seeds=[0,1,2]", "--epochs=4", "--eval_points=2", "--batch_size=16",
         *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
-    # Competent clones on 2 CPU cores (about an hour): maze-quick's data and network, 2000 steps (the informed
-    # clone reaches 10/10 on its training levels by then, the blindfolded one ~9/10), 5 seeds, 5 checkpoints.
+    # maze-quick's data and network with 5 seeds, 6 epochs per arm and 5 checkpoints; a run stops once its
+    # training-level score is 10/10 or has not improved for 2 checkpoints (<= 45 minutes on 2 cores).
     "maze-cpu": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
-        "--episodes_per_level=4", "--seeds=[0,1,2,3,4]", "--steps=2000", "--eval_points=5", "--batch_size=16",
-        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
+        "--episodes_per_level=4", "--seeds=[0,1,2,3,4]", "--epochs=6", "--eval_points=5", "--stop_patience=2",
+        "--batch_size=16", *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
-    # Heist on 2 CPU cores (about 80 minutes): maze-cpu's network and steps on 100 levels with 2 demonstrations
-    # each (informed ~40 steps per demonstration, blindfolded ~85: 4 and 2 epochs at 2000 steps).
+    # Heist on 2 CPU cores (<= 45 minutes): 3 demonstrations on each of 100 levels (informed ~40 steps each,
+    # blindfolded ~85), 4 epochs per arm, 5 seeds.
     "heist-cpu": [
         "--game=heist", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
-        "--episodes_per_level=2", "--seeds=[0,1,2,3,4]", "--steps=2000", "--eval_points=5", "--batch_size=16",
+        "--episodes_per_level=3", "--seeds=[0,1,2,3,4]", "--epochs=4", "--eval_points=3", "--batch_size=16",
         *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
     # A few minutes: the end-to-end test's preset.
@@ -311,7 +323,7 @@ PRESETS: dict[str, list[str]] = {
     "peg-cpu": [
         "--game=peg", *_peg_split(2), "--image_size=64", "--peg_max_steps=150", "--arms=[informed,blindfolded]",
         "--episodes_per_level=50", "--seeds=[0,1,2,3,4]", "--steps=800", "--eval_points=5", "--batch_size=16",
-        *CPU_POLICY, "--eval_episodes=8", "--eval_batch_size=32",
+        *SMALL_POLICY, "--eval_episodes=8", "--eval_batch_size=32",
     ],
     # A few minutes on a CPU: the peg end-to-end test's preset (small images, short episodes, few steps).
     "peg-tiny": [
@@ -326,6 +338,6 @@ PRESETS: dict[str, list[str]] = {
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max",
         "--arms=[informed,blindfolded@1.5,blindfolded@0.35,blindfolded@0.25,blindfolded@0.125,blindfolded@0.08]",
         "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=300", "--eval_points=2", "--batch_size=16",
-        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
+        *SMALL_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
 }

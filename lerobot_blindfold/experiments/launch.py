@@ -113,16 +113,25 @@ class Job:
     args: tuple = ()
     after: tuple = ()
     training: bool = False
+    cost: Callable[..., float] | None = None
+    """Its expected work, called like ``fn`` once it is ready (a training job: its steps); None: 0."""
+
+    def expected_cost(self, cfg: ExperimentConfig, results: dict[tuple, Any]) -> float:
+        return self.cost(cfg, *self.args, *(results[k] for k in self.after)) if self.cost else 0.0
 
 
 def run_local(cfg: ExperimentConfig, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
-    """Run ``jobs`` in dependency order on ``cfg.parallel`` threads, each driving single-threaded children."""
+    """Run ``jobs`` in dependency order on ``cfg.parallel`` threads, each driving single-threaded children. A
+    free worker takes the costliest ready job (longest first: with --epochs a blindfolded run has ~3x the steps of
+    an informed one, and started last it would run alone while the other workers idle)."""
     results: dict[tuple, Any] = {}
     waiting = list(jobs)
     running: dict[Future, Job] = {}
     with ThreadPoolExecutor(max_workers=cfg.parallel) as pool:
         while waiting or running:
-            for job in [j for j in waiting if all(k in results for k in j.after)]:
+            ready = [j for j in waiting if all(k in results for k in j.after)]
+            ready.sort(key=lambda j: -j.expected_cost(cfg, results))  # stable: ties keep the listed order
+            for job in ready[: max(0, cfg.parallel - len(running))]:
                 waiting.remove(job)
                 running[pool.submit(job.fn, cfg, *job.args, *(results[k] for k in job.after))] = job
             done, _ = wait(running, timeout=POLL_S, return_when=FIRST_COMPLETED)

@@ -31,6 +31,7 @@ from lerobot_blindfold.blindfolds.config import BlindfoldConfig, HoleMaskConfig,
 from lerobot_blindfold.envs.configs import BlindfoldHeistEnv, BlindfoldMazeEnv, BlindfoldPegEnv
 from lerobot_blindfold.experiments.config import PRESETS, Arm, ExperimentConfig, epochs_to_steps, samples_per_epoch
 from lerobot_blindfold.experiments.launch import Job, child_preexec, run_jobs
+from lerobot_blindfold.experiments.resume import AccumulatedTimings, check_resume, earlier_timings
 from lerobot_blindfold.experiments.results import ScoreKind
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
@@ -261,50 +262,12 @@ class Experiment:
         with DatasetLock(self.out, path=self.out / ".driver.lock", holder="another lerobot-blindfold-experiment",
                          flag="--output_dir"):
             self.check_resume()
-            self.timings = AccumulatedTimings(_earlier_timings(self.out / "results.json"))
+            self.timings = AccumulatedTimings(earlier_timings(self.out / "results.json"))
             (self.out / "config.json").write_text(json.dumps(draccus.encode(self.cfg), indent=1))
             return self._run()
 
     def check_resume(self) -> None:
-        """Everything cached in the output folder was made with its config.json: refuse a rerun whose settings
-        would change what a cached stage holds, naming the field; seeds, arms, baselines and launchers may change
-        (new stages are made, old ones reused), and more --steps continues every run from its last checkpoint.
-        Also refused, naming the file: a cached JSON that does not parse (the resume would stop on it later), and
-        a link that leads out of the folder (a resume writes only inside its --output_dir)."""
-        path = self.out / "config.json"
-        if not path.exists():
-            return
-        base = self.out.resolve()
-        for folder, dirs, files in os.walk(self.out):
-            for name in dirs + files:
-                entry = Path(folder) / name
-                if entry.is_symlink() and not entry.resolve().is_relative_to(base):
-                    raise ValueError(f"cannot resume {self.out}: {entry.relative_to(self.out)} links to "
-                                     f"{entry.resolve()}, outside the folder; a resume writes only inside its "
-                                     "--output_dir (replace the link by what it points to)")
-        cached = [path, *sorted((self.out / "evals").rglob("*.json")),
-                  *sorted(self.out.glob("runs/*/*/early_stop.json"))]
-        for cache in cached:
-            try:
-                json.loads(cache.read_text())
-            except (UnicodeDecodeError, json.JSONDecodeError) as err:
-                raise ValueError(f"cannot resume {self.out}: {cache.relative_to(self.out)} is not valid JSON ({err}); "
-                                 "delete it to redo that stage") from None
-        old, new = _flat(json.loads(path.read_text())), _flat(draccus.encode(self.cfg))
-        for key in sorted(set(old) | set(new)):
-            if key.split(".")[0] not in RESUMABLE_FIELDS and old.get(key) != new.get(key):
-                raise ValueError(
-                    f"cannot resume {self.out}: --{key}={new.get(key)!r} here but {old.get(key)!r} in its "
-                    "config.json (its datasets, checkpoints or evaluations were made with that); rerun with the "
-                    "old value or choose another --output_dir"
-                )
-        for key in ("steps", "epochs"):
-            if (old.get("epochs") is None) == (key == "steps") and (new.get(key) or 0) < (old.get(key) or 0):
-                raise ValueError(f"cannot resume {self.out}: --{key}={new.get(key)} is fewer than the {old.get(key)} "
-                                 "its runs were trained for; choose another --output_dir")
-        if (old.get("epochs") is None) != (new.get("epochs") is None):
-            raise ValueError(f"cannot resume {self.out}: it was trained by "
-                             f"{'--steps' if old.get('epochs') is None else '--epochs'}; keep that")
+        check_resume(self.out, draccus.encode(self.cfg))
 
     def _run(self) -> dict[str, Any]:
         from tqdm import tqdm
@@ -327,33 +290,6 @@ class Experiment:
         return write_report(self.cfg, self.out, roots, evals, self.timings, baselines, steps).to_json()
 
 
-# Settings a rerun on the same output folder may change: they add stages or change how jobs run, never what a
-# cached stage holds (steps/epochs may grow: runs continue). Every other field must match the folder's config.json.
-RESUMABLE_FIELDS = {"preset", "output_dir", "parallel", "launcher", "ray", "train_launcher", "processes_per_run",
-                    "seeds", "arms", "baselines", "steps", "epochs", "stop_patience"}
-
-
-class AccumulatedTimings(dict):
-    """Seconds per stage summed over every driver run into the folder: a rerun that only reuses the cache adds
-    its fraction of a second to results.json's timings_s instead of replacing the time the work took."""
-
-    def __init__(self, earlier: dict[str, float]) -> None:
-        super().__init__(earlier)
-        self.earlier = dict(earlier)
-
-    def __setitem__(self, key: str, seconds: float) -> None:
-        super().__setitem__(key, self.earlier.get(key, 0.0) + seconds)
-
-
-def _earlier_timings(results_json: Path) -> dict[str, float]:
-    """The timings_s of the folder's last results.json; none when it is missing or damaged (it is rewritten)."""
-    try:
-        timings = json.loads(results_json.read_text()).get("timings_s", {})
-    except (OSError, ValueError, AttributeError):
-        return {}
-    return {k: float(v) for k, v in timings.items() if isinstance(v, (int, float)) and math.isfinite(v)}
-
-
 def _cli_value(value: Any) -> str:
     """A draccus-encoded value as a LeRobot CLI value (YAML: lists in brackets, booleans lower case)."""
     if isinstance(value, bool):
@@ -372,17 +308,6 @@ def policy_flags(policy: BlindfoldedBCConfig) -> list[str]:
     keep = {"device", "push_to_hub"}
     return [f"--policy.{key}={_cli_value(value)}" for key, value in ours.items()
             if key != "type" and (key in keep or value != default.get(key))]
-
-
-def _flat(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """A nested config dict with dotted keys (``policy.history``), so a refusal names the exact field."""
-    out: dict[str, Any] = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(_flat(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
 
 
 def _free_port() -> int:
