@@ -12,7 +12,7 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 from lerobot_blindfold.serve.assignment import plan_for
-from lerobot_blindfold.serve.bot import ServerProcess, make_bots, play, recorded
+from lerobot_blindfold.serve.bot import BotsStalled, ServerProcess, make_bots, play, recorded
 from lerobot_blindfold.serve.study import StudyConfig
 
 STUDY = {
@@ -33,20 +33,30 @@ def test_a_sigkilled_server_loses_no_finished_episode_duplicates_none_and_everyo
         assert urlsplit(server.url).hostname == "127.0.0.1"  # bound to this machine only: nobody passed --host
         bots = make_bots(server.url, study, server.join_token, server.organiser_token, 3, think_s=0.005)
         before: list = []
+        restarting = [False]
 
         async def kill_mid_study() -> None:
             deadline = time.monotonic() + 600  # a deadline for a loaded machine, not a speed check
             while sum(len(b.stats.ended) for b in bots) < 4 and time.monotonic() < deadline:
                 await asyncio.sleep(0.02)
             await asyncio.sleep(0.05)  # mid-episode for someone, most likely
-            server.kill()
-            before.extend(e for b in bots for e in b.stats.ended)
-            await asyncio.to_thread(server.start)
+            restarting[0] = True  # loading LeRobot again may take long on a loaded machine: not a stall
+            try:
+                server.kill()
+                before.extend(e for b in bots for e in b.stats.ended)
+                await asyncio.to_thread(server.start)
+            finally:
+                restarting[0] = False
 
         async def go() -> list:
-            killer = asyncio.create_task(kill_mid_study())
-            stats = await play(bots, 900)  # the bots stop when their plans are done
-            await killer
+            # The bots stop when their plans are done; a hang fails within a minute, saying what each bot waits
+            # for (and the server's stacks go to its log); a restart that fails ends the test at once.
+            try:
+                stats, _ = await asyncio.gather(play(bots, 900, stall_s=60,
+                                                     paused=lambda: restarting[0] or server.busy()),
+                                                kill_mid_study())
+            except BotsStalled as err:
+                raise BotsStalled(f"{err}\n{server.diagnose()}") from None
             return stats
 
         stats = asyncio.run(go())

@@ -113,6 +113,23 @@ def test_malformed_and_out_of_turn_messages_get_an_error_and_the_session_survive
     assert header["step"] == 1
 
 
+def test_a_move_refused_in_silence_is_still_answered_so_the_page_does_not_wait_for_ever(srv) -> None:
+    """A page (or a bot) keeps one step in flight: a move the rate limit eats without a word (within a second
+    of the refusal said) must still get an answer, or it waits for its frame for ever."""
+    c = Client(srv, enrol(srv))
+    header, _ = c.start()
+    limit = srv.server.sessions[0].limit  # as a flood leaves it: empty, slow to refill, a refusal just said
+    limit.tokens, limit.rate, limit.last_refusal = 0.0, 0.1, time.monotonic()
+    c.send(type="move", move="up", seq=header["seq"])  # refused, in silence at first
+    answer = c.recv(timeout=5)  # not a TimeoutError: the refusal is said once the second is over
+    assert "too many" in answer["error"], answer
+    limit.rate = 30.0
+    time.sleep(1.0)  # the bucket refills: the page sends its key again and the game goes on
+    c.send(type="move", move="up", seq=header["seq"])
+    header, _ = c.frame()
+    assert header["step"] == 1
+
+
 def test_oversized_messages_and_floods_are_refused_and_the_session_survives(srv) -> None:
     token = enrol(srv)
     c = Client(srv, token)
@@ -124,7 +141,7 @@ def test_oversized_messages_and_floods_are_refused_and_the_session_survives(srv)
     errors = []
     while True:
         try:
-            errors.append(c.recv(timeout=1)["error"])
+            errors.append(c.recv(timeout=2)["error"])  # the refusals eaten in silence are answered after 1 s
         except TimeoutError:
             break
     assert any("too many messages" in e for e in errors) and len(errors) < 100

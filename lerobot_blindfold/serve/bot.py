@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -30,7 +31,7 @@ from lerobot_blindfold.record.sources import make_source
 
 from .assignment import PlannedEpisode, plan_for
 from .datasets import env_config
-from .protocol import MOVES, unpack_frame
+from .protocol import MESSAGE_BURST, MESSAGE_RATE, MOVES, RateLimit, unpack_frame
 from .study import StudyConfig
 
 
@@ -114,6 +115,22 @@ class SimulatedParticipant:
         self.pending: tuple[float, int, int] | None = None  # (sent at, action, connection) of the move in flight
         self.last_rtt: float | None = None
         self.connection = 0
+        # The server refuses a participant's messages above MESSAGE_RATE a second (bursts: MESSAGE_BURST); no
+        # person types that fast, but a bot with a small think_s would, so it keeps well under that limit.
+        self.pace = RateLimit(0.8 * MESSAGE_RATE, 0.5 * MESSAGE_BURST)
+        self.name = f"bot {seed}"
+        self.progress_at = time.monotonic()  # when this bot last heard from the server (or connected)
+        self.waiting = "its first connection"  # what it is waiting for now, for a stall's message
+        self.last_heard = "nothing"
+
+    def _progress(self, heard: str, waiting: str) -> None:
+        self.progress_at, self.last_heard, self.waiting = time.monotonic(), heard, waiting
+
+    def describe(self) -> str:
+        pid = self.pid or "(no pid yet)"
+        return (f"{self.name} {pid} (connection {self.connection}, {len(self.stats.ended)} episodes ended, "
+                f"{self.stats.reconnects} reconnects, errors {self.stats.errors[-3:]}) waits for {self.waiting}; "
+                f"last heard {self.last_heard} {time.monotonic() - self.progress_at:.0f} s ago")
 
     async def run(self, until: float) -> BotStats:
         """Play until the plan is done, ``max_episodes`` ended, or the monotonic clock passes ``until``;
@@ -123,25 +140,38 @@ class SimulatedParticipant:
 
         while time.monotonic() < until and not self._stop():
             self.connection += 1
+            self.waiting = f"connection {self.connection} to open ({self.ws_url.split('/ws/')[0]})"
             try:
                 async with connect(self.ws_url, max_size=2**22, open_timeout=10) as ws:
+                    self._progress(f"connection {self.connection} opened", "the server's hello")
                     if await self._play(ws, until) == "dropped":
                         self.stats.reconnects += 1
-            except (ConnectionClosed, InvalidHandshake, OSError, TimeoutError):
+            except (ConnectionClosed, InvalidHandshake, OSError, TimeoutError) as err:
                 self.stats.reconnects += 1
+                self.waiting = f"a reconnect (connection {self.connection} ended: {err!r})"
                 await asyncio.sleep(0.2)
+        self.waiting = "nothing (done)"
         return self.stats
 
     def _stop(self) -> bool:
         return self.stats.finished or (self.max_episodes is not None and len(self.stats.ended) >= self.max_episodes)
 
-    async def _send(self, ws: Any, obj: dict[str, Any]) -> None:
+    async def _send(self, ws: Any, obj: dict[str, Any], paced: bool = False) -> None:
+        if not paced:
+            await self._pace()
+        self.waiting = f"the server's answer to {obj}"
         await ws.send(json.dumps(obj))
+
+    async def _pace(self) -> None:
+        """Wait until one more message keeps this bot under the server's rate limit."""
+        while not self.pace.allow():
+            await asyncio.sleep((1.0 - self.pace.tokens) / self.pace.rate)
 
     async def _play(self, ws: Any, until: float) -> str:
         async for data in ws:
             if isinstance(data, str):
                 m = json.loads(data)
+                self._progress(f"{m['type']} {data[:120]}", "its own next message")
                 if m["type"] == "hello":
                     await self._hello(ws, m)
                     if m["state"] == "finished":
@@ -162,6 +192,8 @@ class SimulatedParticipant:
                     return "error"
                 continue
             header, _ = unpack_frame(data)
+            self._progress(f"frame seq={header['seq']} episode={header['episode']} step={header['step']} "
+                           f"done={header['done']}", "its own next message")
             self.last_rtt = None
             if self.pending is not None and self.pending[2] == self.connection:  # not across a reconnect
                 self.last_rtt = (time.perf_counter() - self.pending[0]) * 1000
@@ -182,9 +214,11 @@ class SimulatedParticipant:
                 return "dropped"
             move, action = self.mirror.choose(self.rng)
             await asyncio.sleep(float(self.rng.uniform(0.5, 1.5)) * self.think_s)
+            await self._pace()  # before the clock starts: the round trip is the server's time, not the pacing
             self.pending = (time.perf_counter(), action, self.connection)
             self.stats.steps += 1
-            await self._send(ws, {"type": "move", "move": move, "seq": header["seq"], "lat": self.last_rtt})
+            await self._send(ws, {"type": "move", "move": move, "seq": header["seq"], "lat": self.last_rtt},
+                             paced=True)
         return "closed"
 
     async def _hello(self, ws: Any, m: dict[str, Any]) -> None:
@@ -225,9 +259,44 @@ def make_bots(base_url: str, study: StudyConfig, join_token: str, organiser_toke
             for i, t in enumerate(tokens)]
 
 
-async def play(bots: list[SimulatedParticipant], duration_s: float) -> list[BotStats]:
+class BotsStalled(AssertionError):
+    """No bot heard from the server for ``stall_s``: a hang, said at once, with what each bot waits for."""
+
+
+async def play(bots: list[SimulatedParticipant], duration_s: float, stall_s: float | None = 60.0,
+               paused: Any = None) -> list[BotStats]:
+    """Run every bot until its plan is done or ``duration_s`` passed. Fails with ``BotsStalled`` (naming what
+    each bot waits for) once no unfinished bot has heard from the server for ``stall_s`` seconds; the stall
+    clock stands still while ``paused()`` is true (a server being restarted, or busy: see
+    ``ServerProcess.busy``) and while this process is busy or starved of CPU (a loaded machine is slow, not
+    hung)."""
     until = time.monotonic() + duration_s
-    return list(await asyncio.gather(*(b.run(until) for b in bots)))
+    tasks = [asyncio.create_task(b.run(until)) for b in bots]
+    try:
+        if stall_s is None:
+            return list(await asyncio.gather(*tasks))
+        everyone = asyncio.gather(*tasks)
+        tick, cpu, heard, idle = time.monotonic(), time.process_time(), 0.0, 0.0
+        while True:
+            done, _ = await asyncio.wait([everyone], timeout=1.0)
+            if done:
+                return list(everyone.result())
+            now, cpu_now = time.monotonic(), time.process_time()
+            # This process starved of CPU (a late tick) or busy (the bots' mirrors and experts): not a hang.
+            working = now - tick > 2.0 or cpu_now - cpu > 0.2
+            latest = max(b.progress_at for b in bots)
+            if latest > heard or working or (paused is not None and paused()):
+                idle = 0.0
+            else:
+                idle += now - tick
+            tick, cpu, heard = now, cpu_now, latest
+            if idle > stall_s:
+                raise BotsStalled(f"no bot heard from the server for {idle:.0f} s, and neither it nor the bots "
+                                  "worked meanwhile:\n  " + "\n  ".join(b.describe() for b in bots))
+    finally:
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
 
 
 # -- a server in a child process (the load benchmark, the kill test) ---------------------------------
@@ -252,7 +321,8 @@ class ServerProcess:
     def start(self, timeout_s: float = 900.0) -> ServerProcess:  # a deadline for a loaded machine (LeRobot loads)
         info = self.out / "serve.json"
         info.unlink(missing_ok=True)
-        self.log = open(self.out.parent / f"{self.out.name}.serve.log", "ab")
+        self.log_path = self.out.parent / f"{self.out.name}.serve.log"
+        self.log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(self.args, stdout=self.log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + timeout_s
         while not info.exists():
@@ -281,6 +351,31 @@ class ServerProcess:
         code = self.proc.wait(timeout_s)
         self.log.close()
         return code
+
+    def busy(self) -> bool:
+        """Whether the server worked since the last call: used CPU, or has a thread that runs or waits for a
+        CPU (Linux's /proc; elsewhere always False). A hung server sleeps in every thread."""
+        try:
+            tasks = Path(f"/proc/{self.proc.pid}/task")
+            states, cpu = [], 0
+            for t in tasks.iterdir():
+                fields = (t / "stat").read_text().rsplit(")", 1)[1].split()
+                states.append(fields[0])
+                cpu += int(fields[11]) + int(fields[12])  # utime + stime, in clock ticks
+        except (OSError, IndexError, ValueError, AttributeError):
+            return False
+        used, self._cpu_ticks = cpu - getattr(self, "_cpu_ticks", cpu), cpu
+        return "R" in states or used > 0.02 * os.sysconf("SC_CLK_TCK")
+
+    def diagnose(self, tail_chars: int = 12000) -> str:
+        """The server's own account of a hang: SIGUSR1 makes it write its threads, tasks and sessions to its log
+        (``cli.py``); the end of that log."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGUSR1)
+            time.sleep(1.0)
+        state = "running" if self.proc is not None and self.proc.poll() is None else f"exited {self.proc.poll()}"
+        text = self.log_path.read_bytes()[-tail_chars:].decode(errors="replace")
+        return f"server pid {self.proc.pid} ({state}), url {self.url}; end of {self.log_path}:\n{text}"
 
     def kill(self) -> None:
         self.proc.kill()  # SIGKILL: no handler runs, no flush

@@ -80,6 +80,7 @@ def main(argv: list[str] | None = None) -> None:
         # again under the handler that was there before: ours, which ends the run here so the datasets get
         # the journal below (the default SIGTERM action would end the process on the spot).
         signal.signal(signal.SIGTERM, _stop)
+        _dump_on_sigusr1(server)
         try:
             uvicorn.Server(uvicorn_config(server.app())).run(sockets=[sock])
         except (_Stopped, KeyboardInterrupt):
@@ -88,6 +89,28 @@ def main(argv: list[str] | None = None) -> None:
         server.close()
         summary = {k: server.datasets.summary(k)["in_dataset"] for k in server.datasets.roots}
         print(f"lerobot-blindfold-serve: stopped; episodes per dataset: {json.dumps(summary)}", file=sys.stderr)
+
+
+def _dump_on_sigusr1(server: object) -> None:
+    """``kill -USR1 <pid>`` writes every thread's stack, every asyncio task's and each session's state to stderr
+    (what a hung server waits for), and the server goes on."""
+    import asyncio
+    import faulthandler
+
+    def dump(signum: int, frame: object) -> None:
+        faulthandler.dump_traceback(all_threads=True)
+        try:
+            for task in asyncio.all_tasks(asyncio.get_running_loop()):
+                print(f"task {task.get_name()}:", file=sys.stderr)
+                task.print_stack(limit=12, file=sys.stderr)
+        except RuntimeError:
+            pass
+        for index, s in sorted(server.sessions.items()):
+            print(f"session {index}: state={server.game.state(s)} current={s.current} seq={s.seq} "
+                  f"connected={s.ws is not None} locked={s.lock.locked()} done={sorted(s.done)}", file=sys.stderr)
+        sys.stderr.flush()
+
+    signal.signal(signal.SIGUSR1, dump)
 
 
 class _Stopped(Exception):

@@ -36,6 +36,7 @@ MIME = {".jpg": "image/jpeg", ".png": "image/png", ".webp": "image/webp"}
 EXPECTS = {"consent": ("consent",), "ready": ("next",), "playing": ("move", "redo", "skip"), "ending": ("ack",),
            "finished": ()}
 CLOSE_TAKEN_OVER = 4001
+TOO_MANY = "too many messages; slow down"
 
 
 class Session:
@@ -94,6 +95,7 @@ class Game:
                     pass
             s.ws = ws
             await self._hello(s)
+        owed: asyncio.Task | None = None  # the refusal to say once the second is over (see _say_refused)
         try:
             while True:
                 message = await ws.receive()
@@ -101,7 +103,9 @@ class Game:
                     break
                 if not s.limit.allow():
                     if s.limit.should_say():
-                        await _send(ws, {"type": "error", "error": "too many messages; slow down"})
+                        await _send(ws, {"type": "error", "error": TOO_MANY})
+                    elif owed is None or owed.done():  # answered within a second, whatever follows
+                        owed = asyncio.create_task(self._say_refused(s, ws))
                     continue
                 try:
                     if message.get("text") is None:
@@ -118,11 +122,29 @@ class Game:
         except Exception:  # noqa: BLE001  (a bug or a dead socket must not take the server down: log it)
             log.exception("participant %s: connection failed", p.pid)
         finally:
+            if owed is not None:
+                owed.cancel()
             async with s.lock:
                 if s.ws is ws:
                     s.ws = None
                     if s.current is not None and s.player.done:  # its last frame went out: keep the episode
                         await self._finish(s)
+
+    async def _say_refused(self, s: Session, ws: WebSocket) -> None:
+        """A message refused without a word (within a second of the last refusal said) is answered when that
+        second is over: a page or a script waits for the answer to its one message in flight, and a message
+        eaten in silence would leave it waiting for ever. A flood still gets at most one error a second."""
+        while True:
+            await asyncio.sleep(s.limit.next_say_in())
+            async with s.lock:
+                if s.ws is not ws:
+                    return
+                if s.limit.should_say():
+                    try:
+                        await _send(ws, {"type": "error", "error": TOO_MANY})
+                    except Exception:  # noqa: BLE001  (closed meanwhile: nobody is waiting any more)
+                        pass
+                    return
 
     def state(self, s: Session) -> str:
         consent = s.participant.consent

@@ -28,6 +28,7 @@ from lerobot_blindfold.ui.game_input import ARROWS, HEIST_DIAGONAL_KEYS, directi
 MAX_MESSAGE_BYTES = 1024  # the largest valid message is ~80 bytes; anything bigger is refused with an error
 TRANSPORT_MAX_BYTES = 16 * 1024  # the websocket layer closes the connection (1009) on a frame above this
 MAX_LATENCY_MS = 600_000.0
+MESSAGE_RATE, MESSAGE_BURST = 30.0, 60.0  # per participant: messages a second on average, and in a burst
 
 # Move names -> Procgen action indices: the pygame window's keys (ui/game_input.py) under the browser's names.
 _DIAGONALS = {"up_left": HEIST_DIAGONAL_KEYS["q"], "up_right": HEIST_DIAGONAL_KEYS["e"],
@@ -104,7 +105,7 @@ def unpack_frame(data: bytes) -> tuple[dict[str, Any], bytes]:
 class RateLimit:
     """A token bucket: ``rate`` messages a second on average, bursts of up to ``burst``."""
 
-    def __init__(self, rate: float = 30.0, burst: float = 60.0) -> None:
+    def __init__(self, rate: float = MESSAGE_RATE, burst: float = MESSAGE_BURST) -> None:
         self.rate, self.burst = rate, burst
         self.tokens = burst
         self.t = time.monotonic()
@@ -126,3 +127,7 @@ class RateLimit:
             self.last_refusal = now
             return True
         return False
+
+    def next_say_in(self) -> float:
+        """Seconds until a refusal may be said again."""
+        return max(0.0, self.last_refusal + 1.0 - time.monotonic())
