@@ -268,14 +268,16 @@ PRESETS: dict[str, list[str]] = {
         *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
     # maze-quick's data and network with 5 seeds, 6 epochs per arm and 5 checkpoints; a run stops once its
-    # training-level score is 10/10 or has not improved for 2 checkpoints (<= 45 minutes on 2 cores).
+    # training-level score is 10/10 or has not improved for 2 checkpoints (aimed at <= 45 minutes on 2 cores; not
+    # yet measured: about 2.5x maze-quick's training).
     "maze-cpu": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
         "--episodes_per_level=4", "--seeds=[0,1,2,3,4]", "--epochs=6", "--eval_points=5", "--stop_patience=2",
         "--batch_size=16", *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
-    # Heist on 2 CPU cores (<= 45 minutes): 3 demonstrations on each of 100 levels (informed ~40 steps each,
-    # blindfolded ~85), 4 epochs per arm, 5 seeds.
+    # Heist on 2 CPU cores: 3 demonstrations on each of 100 levels (informed ~32 steps each, blindfolded ~70),
+    # 4 epochs per arm, 5 seeds. Measured on 3 seeds (18 min, README): informed competent (7.7), blindfolded not
+    # (5.9, the figure is 6); the 32 px frames are the first suspect, untested.
     "heist-cpu": [
         "--game=heist", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
         "--episodes_per_level=3", "--seeds=[0,1,2,3,4]", "--epochs=4", "--eval_points=3", "--batch_size=16",
