@@ -16,7 +16,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from lerobot.robots.robot import Robot
 
 from lerobot_blindfold.procgen.core import NUM_ACTIONS
 from lerobot_blindfold.procgen.gym_env import HeistEnv, MazeEnv, ProcgenEnv
@@ -24,6 +23,7 @@ from lerobot_blindfold.ui.game_input import NOOP
 from lerobot_blindfold.teleop.link import LINK
 
 from .config_sim import BlindfoldSimHeistRobotConfig, BlindfoldSimMazeRobotConfig, _SimGameConfig
+from .sim_base import SimRobot
 
 OBS_SIZE = 64
 
@@ -39,19 +39,15 @@ class EnvCamera:
         return self.robot.get_observation()["pixels"]
 
 
-class _SimGameRobot(Robot):
+class _SimGameRobot(SimRobot):
     config_class: type[_SimGameConfig]
     env_cls: type[ProcgenEnv]
 
     def __init__(self, config: _SimGameConfig) -> None:
         super().__init__(config)
-        self.config = config
         self.game = config.game
-        self.env: ProcgenEnv | None = None
-        self.publish_views = True  # a blindfolded wrapper turns this off and publishes the masked view
+        self.env: ProcgenEnv | None = None  # opened by connect()
         self.cameras = {"pixels": EnvCamera(self)}
-        self.episode = 0
-        self.steps = 0
         self.level: int | None = None
         self._obs: np.ndarray | None = None
 
@@ -62,29 +58,6 @@ class _SimGameRobot(Robot):
     @property
     def action_features(self) -> dict:
         return {"action": float}
-
-    @property
-    def is_connected(self) -> bool:
-        return self.env is not None
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def calibrate(self) -> None:
-        pass
-
-    def configure(self) -> None:
-        pass
-
-    @property
-    def env_options(self) -> dict[str, Any]:
-        return self.config.env_options
-
-    @property
-    def privileged_env(self) -> ProcgenEnv | None:
-        """The game, for informed experts (a real robot has none)."""
-        return self.env
 
     def connect(self, calibrate: bool = True) -> None:
         if self.env is not None:
@@ -102,11 +75,6 @@ class _SimGameRobot(Robot):
         self._obs = obs["pixels"]
         self.level = int(info["level_seed"])
         self.steps = 0
-
-    def _require(self) -> ProcgenEnv:
-        if self.env is None:
-            raise RuntimeError(f"{self.name} is not connected; call connect() first")
-        return self.env
 
     def operator_view(self, with_render: bool = False) -> dict[str, Any]:
         """What an operator may be shown: copies of the frame, the agent's (row, col) fractions, the render."""
@@ -154,10 +122,6 @@ class _SimGameRobot(Robot):
             self.episode += 1
         return {"action": float(index)}
 
-    def disconnect(self) -> None:
-        if self.env is not None:
-            self.env.close()
-        self.env = None
 
 
 class BlindfoldSimMazeRobot(_SimGameRobot):

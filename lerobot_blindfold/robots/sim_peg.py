@@ -13,7 +13,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from lerobot.robots.robot import Robot
 
 from lerobot_blindfold.peg.env import PegInsertionEnv
 from lerobot_blindfold.peg.mask import MASK_SUFFIX, hole_masks
@@ -21,6 +20,7 @@ from lerobot_blindfold.peg.scene import WRIST_CAMERAS
 from lerobot_blindfold.teleop.link import LINK
 
 from .config_sim_peg import BlindfoldSimPegRobotConfig
+from .sim_base import SimRobot
 
 ACTION_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 STATE_NAMES = tuple(
@@ -39,19 +39,15 @@ class _Camera:
         return self.robot.get_observation()[self.name]
 
 
-class BlindfoldSimPegRobot(Robot):
+class BlindfoldSimPegRobot(SimRobot):
     config_class = BlindfoldSimPegRobotConfig
     name = "blindfold_sim_peg"
     game = "peg"
 
     def __init__(self, config: BlindfoldSimPegRobotConfig) -> None:
         super().__init__(config)
-        self.config = config
-        self.env: PegInsertionEnv | None = None
-        self.publish_views = True  # a blindfolded wrapper turns this off and publishes the masked view
+        self.env: PegInsertionEnv | None = None  # opened by connect()
         self.cameras = {cam: _Camera(self, cam) for cam in WRIST_CAMERAS}
-        self.episode = 0
-        self.steps = 0
         self._obs: dict[str, Any] | None = None
 
     @property
@@ -62,29 +58,6 @@ class BlindfoldSimPegRobot(Robot):
     @property
     def action_features(self) -> dict:
         return {n: float for n in ACTION_NAMES}
-
-    @property
-    def is_connected(self) -> bool:
-        return self.env is not None
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def calibrate(self) -> None:
-        pass
-
-    def configure(self) -> None:
-        pass
-
-    @property
-    def env_options(self) -> dict[str, Any]:
-        return self.config.env_options
-
-    @property
-    def privileged_env(self) -> PegInsertionEnv | None:
-        """The sim, for informed experts (a real robot has none)."""
-        return self.env
 
     def connect(self, calibrate: bool = True) -> None:
         if self.env is not None:
@@ -97,11 +70,6 @@ class BlindfoldSimPegRobot(Robot):
         assert self.env is not None
         self._obs, _ = self.env.reset(seed=self.config.seed + self.episode)
         self.steps = 0
-
-    def _require(self) -> PegInsertionEnv:
-        if self.env is None:
-            raise RuntimeError(f"{self.name} is not connected; call connect() first")
-        return self.env
 
     def operator_view(self, with_render: bool = False) -> dict[str, Any]:
         """Copies of the wrist images, the state and the shape held; the sim's masks only with ``hole_masks``.
@@ -140,8 +108,3 @@ class BlindfoldSimPegRobot(Robot):
             self.episode += 1
             self._start()
         return dict(zip(ACTION_NAMES, a.tolist(), strict=True))
-
-    def disconnect(self) -> None:
-        if self.env is not None:
-            self.env.close()
-        self.env = None
