@@ -2,8 +2,10 @@
 
 One ``lerobot-blindfold-serve`` child process serves a maze study (masked / unmasked, 1000 levels spread over
 every participant of the table); for each N, N new bots (``serve/bot.py``: the scripted experts, one key per
-frame, a person's pause between frames) join and play it for ``--seconds`` in this process. The round trip is a
-move sent to its frame received, so it holds the server's step, blindfold, JPEG encode and both websocket hops.
+frame, a person's pause between frames) join and play it in this process. The round trip is a move sent to its
+frame received, so it holds the server's step, blindfold, JPEG encode and both websocket hops. The table covers
+``--seconds`` of play after a warm-up: it starts once every bot has its first frame (enrolled, consented, its
+expert built) and ``--warmup`` seconds have passed, so N joins at once are not counted as steady load.
 Then the server is stopped (SIGTERM: it appends the journal), and every episode a row's bots were told had
 ended must be in the datasets exactly once, with nothing else of theirs there. ``--kill`` SIGKILLs and restarts
 the server half way through each row: the same check, and every bot must have played on after the restart.
@@ -19,6 +21,7 @@ import asyncio
 import json
 import shutil
 import tempfile
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -49,29 +52,34 @@ def check(found: dict[str, Counter], ended: list[tuple[str, str, bool]], planned
 
 
 def run(server: ServerProcess, study: StudyConfig, first: int, n: int, seconds: float, think_s: float,
-        kill: bool) -> dict:
-    """N new participants (numbers first .. first + n - 1) play for ``seconds``; their round trips and episodes."""
+        kill: bool, warmup: float) -> dict:
+    """N new participants (numbers first .. first + n - 1) play; their round trips after the warm-up, episodes."""
     bots = make_bots(server.url, study, server.join_token, server.organiser_token, n, think_s=think_s)
     steps_at_restart: list[int] = []
+    start = time.monotonic()
 
     async def kill_and_restart() -> None:
-        await asyncio.sleep(seconds / 2)
+        await asyncio.sleep(warmup + seconds / 2)
         server.kill()
         await asyncio.to_thread(server.start)  # same --out: the journal is replayed, the bots reconnect
         steps_at_restart.extend(b.stats.steps for b in bots)
 
     async def go() -> list:
         killer = asyncio.create_task(kill_and_restart()) if kill else None
-        stats = await play(bots, seconds)
+        stats = await play(bots, warmup + seconds)
         if killer is not None:
             await killer
         return stats
 
     stats = asyncio.run(go())
-    rtt = np.concatenate([s.rtt_ms for s in stats if s.rtt_ms] or [np.zeros(1)])
-    steps = sum(s.steps for s in stats)
+    end = time.monotonic()
+    ready = max([s.first_frame_at for s in stats if s.first_frame_at is not None] or [end])
+    since = max(ready, start + warmup)
+    rtt = np.array([ms for s in stats for ms, at in zip(s.rtt_ms, s.rtt_at) if at >= since] or [0.0])
+    steps = sum(at >= since for s in stats for at in s.rtt_at)
     return {
-        "n": n, "steps": steps, "steps_per_s": steps / seconds, "p50": float(np.percentile(rtt, 50)),
+        "n": n, "ready_s": ready - start, "steps": steps, "steps_per_s": steps / max(end - since, 1e-9),
+        "p50": float(np.percentile(rtt, 50)),
         "p95": float(np.percentile(rtt, 95)), "p99": float(np.percentile(rtt, 99)), "max": float(rtt.max()),
         "ended": [e for s in stats for e in s.ended],
         "planned": {(ep.dataset, ep.name) for k in range(first, first + n) for ep in plan_for(study, k)},
@@ -84,7 +92,8 @@ def run(server: ServerProcess, study: StudyConfig, first: int, n: int, seconds: 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, nargs="+", default=[1, 8, 32, 64], help="concurrent participants")
-    ap.add_argument("--seconds", type=float, default=20.0, help="how long the bots play per N")
+    ap.add_argument("--seconds", type=float, default=20.0, help="how long the bots play per N (measured)")
+    ap.add_argument("--warmup", type=float, default=5.0, help="seconds of play before the measured ones")
     ap.add_argument("--think-ms", type=float, default=150.0, help="mean pause between a frame and the next key")
     ap.add_argument("--game", default="maze", choices=["maze", "heist"])
     ap.add_argument("--workers", type=int, default=2, help="the server's step threads")
@@ -93,9 +102,9 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="serve_load_"))
     print(f"{args.game}, think {args.think_ms:.0f} ms (uniform x0.5..1.5), {args.seconds:.0f} s per row, "
           f"{args.workers} server threads")
-    print("| N | steps | steps/s | RTT p50 (ms) | p95 | p99 | max | episodes ended | in datasets | lost | "
+    print("| N | all playing after (s) | steps | steps/s | RTT p50 (ms) | p95 | p99 | max | episodes ended | in datasets | lost | "
           "duplicated | desyncs | errors |" + (" all resumed |" if args.kill else ""))
-    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
           + (" --- |" if args.kill else ""))
     study_file = tmp / "study.json"
     study_file.write_text(json.dumps(study_dict(args.game, max(sum(args.n), 2))))
@@ -106,12 +115,12 @@ def main() -> None:
         server = ServerProcess(str(study_file), str(out), workers=args.workers).start()
         for n in args.n:
             rows.append(run(server, study, sum(r["n"] for r in rows), n, args.seconds, args.think_ms / 1000,
-                            args.kill))
+                            args.kill, args.warmup))
         code = server.stop()
         found = recorded(out)
         for r in rows:
             in_data, missing, extra = check(found, r["ended"], r["planned"])
-            print(f"| {r['n']} | {r['steps']} | {r['steps_per_s']:.0f} | {r['p50']:.1f} | {r['p95']:.1f} | "
+            print(f"| {r['n']} | {r['ready_s']:.1f} | {r['steps']} | {r['steps_per_s']:.0f} | {r['p50']:.1f} | {r['p95']:.1f} | "
                   f"{r['p99']:.1f} | {r['max']:.0f} | {len(r['ended'])} | {in_data} | {missing} | {extra} | "
                   f"{r['desyncs']} | {r['errors']} |" + (f" {r['resumed']} |" if args.kill else ""), flush=True)
         print(f"server exit code after SIGTERM: {code}")

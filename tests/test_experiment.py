@@ -142,8 +142,9 @@ def test_bad_settings_raise_clear_errors(kwargs, message) -> None:
 
 @pytest.mark.slow
 def test_tiny_peg_experiment_end_to_end(tmp_path) -> None:
-    """peg-tiny: both peg experts record, lerobot-train fits the camera+state GRU with its Gaussian head, and the
-    evaluation reports success per shape on the training and the unseen shapes."""
+    """peg-tiny: both peg experts record, lerobot-train fits the camera+state GRU with its mixture head over a
+    frozen trunk's cached features, and the evaluation reports success per shape on the training and the unseen
+    shapes."""
     out = tmp_path / "peg"
     run_experiment(["--preset=peg-tiny", f"--output_dir={out}"])
     saved = json.loads((out / "results.json").read_text())
@@ -161,7 +162,7 @@ def test_tiny_peg_experiment_end_to_end(tmp_path) -> None:
     policy = json.loads((out / "runs" / "blindfolded" / "seed0" / "checkpoints" / "last" / "pretrained_model"
                          / "config.json").read_text())
     assert policy["type"] == "blindfolded_bc" and policy["image_encoder"] == "resnet10"
-    assert policy["action_head"] == "gaussian"  # resolved from the dataset's float actions
+    assert policy["action_head"] == "gmm" and policy["freeze_image_encoder"] and policy["cache_frozen_features"]
     for arm in (informed, blind):
         assert arm["final_per_shape"] == {"train_shapes": {"square": pytest.approx(arm["final_scores"]
                                           ["train_shapes"][0] / 100)}, "unseen_shapes": {"circle": pytest.approx(

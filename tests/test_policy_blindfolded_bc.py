@@ -150,7 +150,7 @@ def test_rollout_matches_training_unroll_over_a_padded_window(memory: str) -> No
     valid[:, :pads] = False
     with torch.no_grad():
         feats, _ = policy.model.unroll(policy.model.encode(window, 2, 6), valid)
-        means, _ = policy.model.dist_params(feats)
+        means = policy.model.action_head.select(policy.model.head(feats))
     torch.testing.assert_close(means[:, pads:].transpose(0, 1), actions, rtol=1e-5, atol=1e-6)
 
 

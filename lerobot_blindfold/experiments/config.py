@@ -268,8 +268,8 @@ PRESETS: dict[str, list[str]] = {
         *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
     # maze-quick's data and network with 5 seeds, 6 epochs per arm and 5 checkpoints; a run stops once its
-    # training-level score is 10/10 or has not improved for 2 checkpoints (aimed at <= 45 minutes on 2 cores; not
-    # yet measured: about 2.5x maze-quick's training).
+    # training-level score is 10/10 or has not improved for 2 checkpoints. Measured: 21 minutes on 2 cores, both
+    # clones competent (informed 9.63, blindfolded 9.40 on training levels; README).
     "maze-cpu": [
         "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
         "--episodes_per_level=4", "--seeds=[0,1,2,3,4]", "--epochs=6", "--eval_points=5", "--stop_patience=2",
@@ -330,7 +330,8 @@ PRESETS: dict[str, list[str]] = {
     # A few minutes on a CPU: the peg end-to-end test's preset (small images, short episodes, few steps).
     "peg-tiny": [
         "--game=peg", "--train_shapes=square", "--unseen_shapes=circle", "--image_size=64",
-        "--policy.image_encoder=resnet10", "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]",
+        "--policy.image_encoder=resnet10", "--policy.freeze_image_encoder=true", "--policy.action_head=gmm",
+        "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]",
         "--steps=6", "--eval_points=1", "--batch_size=2", "--policy.history=4", "--policy.hidden_dim=16",
         "--policy.optimizer_lr=1e-3", "--eval_episodes=2", "--eval_batch_size=2",
     ],

@@ -52,6 +52,8 @@ def organiser_progress(base_url: str, organiser_token: str) -> dict[str, Any]:
 @dataclass
 class BotStats:
     rtt_ms: list[float] = field(default_factory=list)  # move sent -> its frame received
+    rtt_at: list[float] = field(default_factory=list)  # when each round trip ended (time.monotonic())
+    first_frame_at: float | None = None  # when the bot's first frame came (it had joined, consented, started)
     steps: int = 0
     ended: list[tuple[str, str, bool]] = field(default_factory=list)  # (dataset, name, kept) the server confirmed
     reconnects: int = 0
@@ -195,9 +197,12 @@ class SimulatedParticipant:
             self._progress(f"frame seq={header['seq']} episode={header['episode']} step={header['step']} "
                            f"done={header['done']}", "its own next message")
             self.last_rtt = None
+            if self.stats.first_frame_at is None:
+                self.stats.first_frame_at = time.monotonic()
             if self.pending is not None and self.pending[2] == self.connection:  # not across a reconnect
                 self.last_rtt = (time.perf_counter() - self.pending[0]) * 1000
                 self.stats.rtt_ms.append(self.last_rtt)
+                self.stats.rtt_at.append(time.monotonic())
             if not self._follow(header):
                 self.stats.desyncs += 1
                 self.pending = None

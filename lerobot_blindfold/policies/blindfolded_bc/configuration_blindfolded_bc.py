@@ -12,10 +12,10 @@ from typing import Any
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig, LRSchedulerConfig
 
+from lerobot_blindfold.policies.blindfolded_bc.heads import HEADS
 from lerobot_blindfold.policies.blindfolded_bc.schedulers import StepDecaySchedulerConfig
 
 IMAGE_ENCODERS = ("auto", "impala", "resnet10")
-ACTION_HEADS = ("auto", "categorical", "gaussian")
 ROLLOUT_MEMORIES = ("episode", "window")
 TRAIN_MEMORIES = ("window", "episode")
 DISCRETE_SELECTIONS = ("sample", "argmax")
@@ -72,13 +72,23 @@ class BlindfoldedBCConfig(PreTrainedConfig):
     resnet_pretrained_path: str | None = None
     """Local file with torchvision-layout ResNet-10 weights (never downloaded)."""
     freeze_image_encoder: bool = False
-    """Keep the ResNet-10 trunk frozen (paper: a frozen ImageNet ResNet-10 for peg)."""
+    """Keep the ResNet-10 trunk frozen (paper: a frozen ImageNet ResNet-10 for peg). Without
+    `resnet_pretrained_path` the trunk is a fixed random one (seeded by `--seed`)."""
+    cache_frozen_features: bool = True
+    """With a frozen trunk, encode each dataset frame once in training: its trunk features are kept by the frame's
+    dataset `index` and reused (only the projection, GRU and head then run per step). Each entry is checked against
+    a checksum of the frame it was computed from and the trunk weights' version, so changed data (or image
+    augmentation) or changed weights are re-encoded, never served stale. Rollout always encodes live frames."""
 
     # -- head
     action_head: str = "auto"
     """"categorical" (discrete action index, softmax + NLL), "gaussian" (continuous actions, diagonal Gaussian NLL;
-    the action taken is the mean) or "auto" (categorical if the dataset's `action` dtype is an integer type, else
-    gaussian; resolved when the policy is built from a dataset and saved resolved)."""
+    the action taken is the mean), "gmm" (a mixture of `gmm_modes` diagonal Gaussians; the action taken is the most
+    likely mode's mean), a head registered with `heads.register_head`, or "auto" (categorical if the dataset's
+    `action` dtype is an integer type, else gaussian; resolved when the policy is built from a dataset and saved
+    resolved)."""
+    gmm_modes: int = 5
+    """Number of mixture components of the "gmm" head (robomimic's BC-RNN: 5)."""
     num_discrete_actions: int = 15
     """Number of classes of the categorical head (Procgen: 15)."""
     discrete_action_selection: str = "sample"
@@ -119,10 +129,10 @@ class BlindfoldedBCConfig(PreTrainedConfig):
         _check_choice("rollout_memory", self.rollout_memory, ROLLOUT_MEMORIES)
         _check_choice("train_memory", self.train_memory, TRAIN_MEMORIES)
         _check_choice("image_encoder", self.image_encoder, IMAGE_ENCODERS)
-        _check_choice("action_head", self.action_head, ACTION_HEADS)
+        _check_choice("action_head", self.action_head, ("auto", *HEADS))
         _check_choice("discrete_action_selection", self.discrete_action_selection, DISCRETE_SELECTIONS)
         for name in ("history", "hidden_dim", "state_embed_dim", "gru_layers", "num_discrete_actions",
-                     "image_downsample"):
+                     "image_downsample", "gmm_modes"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a positive integer")
         if self.image_embed_dim is not None and self.image_embed_dim < 1:
@@ -130,7 +140,7 @@ class BlindfoldedBCConfig(PreTrainedConfig):
         if self.min_log_std >= self.max_log_std:
             raise ValueError(f"min_log_std={self.min_log_std} must be < max_log_std={self.max_log_std}")
         if self.normalization_mapping.get("ACTION", NormalizationMode.IDENTITY) != NormalizationMode.IDENTITY:
-            if self.action_head == "categorical":
+            if self.action_head in HEADS and HEADS[self.action_head].discrete:
                 raise ValueError(
                     "normalization_mapping['ACTION'] must be IDENTITY for action_head='categorical' "
                     "(class indices cannot be rescaled)"
@@ -190,11 +200,11 @@ class BlindfoldedBCConfig(PreTrainedConfig):
             raise ValueError("blindfolded_bc needs an 'action' output feature, got none")
         if self.action_head == "auto":
             raise ValueError(
-                "action_head='auto' could not be resolved (no dataset metadata); set --policy.action_head to "
-                "'categorical' or 'gaussian'"
+                "action_head='auto' could not be resolved (no dataset metadata); set --policy.action_head to one "
+                f"of {sorted(HEADS)}"
             )
-        if self.action_head == "categorical" and tuple(act.shape) != (1,):
-            raise ValueError(f"action_head='categorical' needs an action of shape (1,), got {tuple(act.shape)}")
+        if HEADS[self.action_head].discrete and tuple(act.shape) != (1,):
+            raise ValueError(f"action_head={self.action_head!r} needs an action of shape (1,), got {tuple(act.shape)}")
         if len(act.shape) != 1:
             raise ValueError(f"blindfolded_bc needs a flat action vector, got shape {tuple(act.shape)}")
         shapes = {tuple(ft.shape) for ft in self.image_features.values()}

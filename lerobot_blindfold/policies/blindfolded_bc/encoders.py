@@ -154,10 +154,19 @@ class ResNet10Encoder(nn.Module):
             self.backbone.eval()  # frozen BatchNorm must not update its running statistics
         return self
 
-    def forward(self, images: Tensor) -> Tensor:
+    trunk_dim = 512
+
+    def trunk(self, images: Tensor) -> Tensor:
+        """The backbone's pooled features `(N, 512)`; constant per frame when frozen (see `feature_cache.py`)."""
         # Inputs arrive normalised by the preprocessor (VISUAL MEAN_STD; lerobot-train's default
         # `--dataset.use_imagenet_stats=true` makes those the ImageNet statistics pretrained weights expect).
-        return torch.relu(self.proj(self.backbone(images)))
+        return self.backbone(images)
+
+    def project(self, features: Tensor) -> Tensor:
+        return torch.relu(self.proj(features))
+
+    def forward(self, images: Tensor) -> Tensor:
+        return self.project(self.trunk(images))
 
 
 class StateEncoder(nn.Module):

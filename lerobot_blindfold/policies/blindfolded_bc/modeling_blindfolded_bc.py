@@ -1,16 +1,16 @@
-"""The `blindfolded_bc` policy: per-step encoder -> single GRU -> categorical or diagonal-Gaussian head.
+"""The `blindfolded_bc` policy: per-step encoder -> single GRU -> action head (`heads.py`: categorical, Gaussian, GMM).
 
 Training (`forward`) unrolls the GRU over LeRobot's delta-index windows `(B, T, ...)`, skipping padded steps
 (`<key>_is_pad`) both in the recurrence and in the loss: from a zero state (`train_memory="window"`), or, for
 `train_memory="episode"`, from the state the same lane reached at the end of the previous chunk of its episode
 (recognised by the batch's `episode_index` and `index`), detached: truncated BPTT. Rollout (`select_action`) gets one step
 `(B, ...)` at a time and either carries the GRU state through the episode or re-runs the last `history` steps,
-per `config.rollout_memory`; `reset()` clears it.
+per `config.rollout_memory`; `reset()` clears it. A frozen image trunk's features of training frames are computed
+once (`feature_cache.py`).
 """
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from pathlib import Path
 from typing import Any
@@ -28,8 +28,8 @@ from lerobot_blindfold.policies.blindfolded_bc.encoders import (
     StateEncoder,
     flat_size,
 )
-
-_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+from lerobot_blindfold.policies.blindfolded_bc.feature_cache import FrozenFeatureCache
+from lerobot_blindfold.policies.blindfolded_bc.heads import ActionHead, make_head
 
 
 class BlindfoldedBCModel(nn.Module):
@@ -66,31 +66,62 @@ class BlindfoldedBCModel(nn.Module):
         # LayerNorm over the per-step features: the GRU then sees unit-scale inputs from the first step on.
         self.feature_norm = nn.LayerNorm(in_dim) if config.feature_norm else nn.Identity()
         self.gru = nn.GRU(in_dim, config.hidden_dim, num_layers=config.gru_layers, batch_first=True)
-        self.categorical = config.action_head == "categorical"
         self.action_dim = int(config.action_feature.shape[0])
-        out_dim = config.num_discrete_actions if self.categorical else 2 * self.action_dim
-        self.head = nn.Linear(config.hidden_dim, out_dim)
+        self.action_head: ActionHead = make_head(config.action_head, self.action_dim, config)
+        self.head = nn.Linear(config.hidden_dim, self.action_head.out_dim)
         # Orthogonal, gain 1. gen_dgrl's feed-forward head uses gain 0.01, but behind a GRU that starves the
         # recurrence of gradient: a memory task then stalls at the marginal action distribution.
         nn.init.orthogonal_(self.head.weight, gain=1.0)
         nn.init.zeros_(self.head.bias)
+        # Training frames' trunk features, when the trunk is frozen (ResNet-10 with freeze_image_encoder).
+        self.feature_cache: FrozenFeatureCache | None = None
+        if isinstance(self.image_encoder, ResNet10Encoder) and self.image_encoder.freeze and config.cache_frozen_features:
+            self.feature_cache = FrozenFeatureCache(len(self.image_keys), ResNet10Encoder.trunk_dim)
+
+    def _frame_indices(self, batch: dict[str, Tensor], b: int, t: int) -> Tensor | None:
+        """Dataset index of every step of a training batch `(B*T,)` (window or chunk offsets from the item's
+        `index`), or None when the batch carries no `index` (rollout)."""
+        if "index" not in batch or t != len(self.config.observation_delta_indices):
+            return None
+        offsets = torch.tensor(self.config.observation_delta_indices, device=batch["index"].device)
+        return (batch["index"].reshape(b, -1)[:, :1] + offsets[None, :]).reshape(-1)
 
     def encode(self, batch: dict[str, Tensor], b: int, t: int) -> Tensor:
         """Encode observations shaped `(B, T, ...)` (or `(B, ...)` when `t == 1`) into `(B, T, E)` features."""
         parts: list[Tensor] = []
         if self.image_encoder is not None:
-            for key in self.image_keys:
+            cache = self.feature_cache if self.training else None
+            index = self._frame_indices(batch, b, t) if cache is not None else None
+            if cache is not None and index is not None:
+                cache.check_weights(self.image_encoder.backbone)
+            for cam, key in enumerate(self.image_keys):
                 img = batch[key]
                 img = img.reshape(b * t, *img.shape[-3:]).to(torch.float32)
                 if self.config.image_downsample > 1:
                     img = F.avg_pool2d(img, self.config.image_downsample)
                 if self.config.channels_last:
                     img = img.contiguous(memory_format=torch.channels_last)
-                parts.append(self.image_encoder(img).view(b, t, -1))
+                if index is not None:
+                    parts.append(self._cached_image_features(cam, key, batch, index, img, b, t))
+                else:
+                    parts.append(self.image_encoder(img).view(b, t, -1))
         if self.state_encoder is not None:
             states = [batch[k].reshape(b, t, d).to(torch.float32) for k, d in zip(self.state_keys, self.state_dims)]
             parts.append(self.state_encoder(torch.cat(states, dim=-1)))
         return self.feature_norm(torch.cat(parts, dim=-1))
+
+    def _cached_image_features(
+        self, cam: int, key: str, batch: dict[str, Tensor], index: Tensor, img: Tensor, b: int, t: int
+    ) -> Tensor:
+        """The frozen trunk's features from the cache (padded steps, outside the episode, are neither looked up nor
+        stored: they are masked out of the loss), then the trainable projection."""
+        assert self.feature_cache is not None and isinstance(self.image_encoder, ResNet10Encoder)
+        pad = batch.get(f"{key}_is_pad")
+        real = torch.ones(b * t, dtype=torch.bool, device=img.device) if pad is None else ~pad.reshape(-1).to(img.device)
+        trunk = torch.zeros(b * t, ResNet10Encoder.trunk_dim, device=img.device)
+        if bool(real.any()):
+            trunk[real] = self.feature_cache.encode(cam, index[real], img[real], self.image_encoder.trunk)
+        return self.image_encoder.project(trunk).view(b, t, -1)
 
     def unroll(self, x: Tensor, valid: Tensor | None, h0: Tensor | None = None) -> tuple[Tensor, Tensor]:
         """Run the GRU over `(B, T, E)` from `h0` (None: zeros); invalid (padded) steps neither read nor update the
@@ -112,13 +143,6 @@ class BlindfoldedBCModel(nn.Module):
         out = out * (torch.arange(t, device=x.device)[None, :] < lengths[:, None]).unsqueeze(-1)
         return torch.zeros_like(out).scatter(1, order.unsqueeze(-1).expand_as(out), out), last
 
-    def dist_params(self, features: Tensor) -> tuple[Tensor, Tensor | None]:
-        """Head output: `(logits, None)` for the categorical head, `(mean, log_std)` for the Gaussian one."""
-        out = self.head(features)
-        if self.categorical:
-            return out, None
-        mean, log_std = out.split(self.action_dim, dim=-1)
-        return mean, log_std.clamp(self.config.min_log_std, self.config.max_log_std)
 
 
 class BlindfoldedBCPolicy(PreTrainedPolicy):
@@ -175,7 +199,7 @@ class BlindfoldedBCPolicy(PreTrainedPolicy):
     def _time_layout(self, batch: dict[str, Tensor]) -> tuple[int, int]:
         """(B, T) of a training batch, read from the action (`(B, T)` discrete, `(B, T, A)` continuous)."""
         action = batch[ACTION]
-        windowed_ndim = 2 if self.model.categorical else 3
+        windowed_ndim = 2 if self.model.action_head.discrete else 3
         if action.ndim == windowed_ndim:
             return int(action.shape[0]), int(action.shape[1])
         return int(action.shape[0]), 1
@@ -202,31 +226,24 @@ class BlindfoldedBCPolicy(PreTrainedPolicy):
             n_valid = torch.full((b,), t, device=last.device) if valid is None else valid.sum(dim=1)
             self._lanes = (last.detach(), batch["episode_index"].reshape(b, -1)[:, 0],
                            batch["index"].reshape(b, -1)[:, 0] + n_valid.to(batch["index"].device))
-        params, log_std = self.model.dist_params(feats)
-        target = batch[ACTION]
-        if self.model.categorical:
-            target = target.reshape(b, t).long()
-            k = self.config.num_discrete_actions
-            if bool(((target < 0) | (target >= k)).any()):
-                bad = int(target[(target < 0) | (target >= k)][0])
-                raise ValueError(f"action index {bad} is out of range for num_discrete_actions={k}")
-            nll = F.cross_entropy(params.reshape(b * t, -1), target.reshape(-1), reduction="none").view(b, t)
-            hit = (params.argmax(dim=-1) == target).float()
-        else:
-            target = target.reshape(b, t, -1).to(params.dtype)
-            assert log_std is not None
-            z = (target - params) * torch.exp(-log_std)
-            nll = (0.5 * z.square() + log_std + _LOG_SQRT_2PI).sum(dim=-1)
-            hit = (target - params).square().mean(dim=-1)
+        head = self.model.action_head
+        out = self.model.head(feats)
+        target = batch[ACTION].reshape(b, t, -1).to(out.dtype if not head.discrete else batch[ACTION].dtype)
+        nll = head.nll(out, target)
+        with torch.no_grad():
+            hit = head.fit(out, target)
         weight = torch.ones_like(nll) if valid is None else valid.to(nll.dtype)
         n_valid = weight.sum().clamp(min=1.0)
-        metric_name = "accuracy" if self.model.categorical else "action_mse"
+        metric_name = head.metric
         with torch.no_grad():
             info = {
                 "nll": ((nll * weight).sum() / n_valid).item(),
                 metric_name: ((hit * weight).sum() / n_valid).item(),
                 "valid_frac": weight.mean().item(),
             }
+            cache = self.model.feature_cache
+            if cache is not None and cache.hits + cache.misses:
+                info["feature_cache_hit_frac"] = cache.hits / (cache.hits + cache.misses)
         if reduction == "none":
             return (nll * weight).sum(dim=1) / weight.sum(dim=1).clamp(min=1.0), info
         return (nll * weight).sum() / n_valid, info
@@ -248,7 +265,7 @@ class BlindfoldedBCPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
-        """One action per env for the current step: `(B, 1)` int64 index or `(B, A)` float Gaussian mean."""
+        """One action per env for the current step: `(B, 1)` int64 index or `(B, A)` float (the head's `select`)."""
         first_key = (self.model.image_keys or self.model.state_keys)[0]
         obs = batch[first_key]
         b = int(obs.shape[0]) if obs.ndim > len(self.config.input_features[first_key].shape) else 1
@@ -264,12 +281,7 @@ class BlindfoldedBCPolicy(PreTrainedPolicy):
         else:
             self._window.append(x[:, 0])
             out, _ = self.model.gru(torch.stack(tuple(self._window), dim=1))
-        params, _ = self.model.dist_params(out[:, -1])
-        if not self.model.categorical:
-            return params
-        if self.config.discrete_action_selection == "argmax":
-            return params.argmax(dim=-1, keepdim=True)
-        return torch.distributions.Categorical(logits=params).sample().unsqueeze(-1)
+        return self.model.action_head.select(self.model.head(out[:, -1]))
 
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
         """A one-step chunk `(B, 1, A)`; like `select_action` it advances the recurrent state."""
