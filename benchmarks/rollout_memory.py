@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             picked = [r for r in rows if r["arm"] == arm and r["memory"] == memory]
             summary[f"{arm}/{memory}"] = {
                 suite: {"mean": statistics.mean(r[suite] for r in picked),
-                        "std": statistics.stdev(r[suite] for r in picked) if len(picked) > 1 else 0.0}
+                        "std": statistics.pstdev(r[suite] for r in picked)}  # population std, as the report
                 for suite in ("train_levels", "unseen_levels")
             }
     result = {"dataset": dataset, "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},

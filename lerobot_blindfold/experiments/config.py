@@ -276,11 +276,12 @@ PRESETS: dict[str, list[str]] = {
         "--batch_size=16", *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
     # Heist on 2 CPU cores: 3 demonstrations on each of 100 levels (informed ~32 steps each, blindfolded ~70),
-    # 4 epochs per arm, 5 seeds. Measured on 3 seeds (18 min, README): informed competent (7.7), blindfolded not
-    # (5.9, the figure is 6); the 32 px frames are the first suspect, untested.
+    # 8 epochs per arm, 5 seeds. At 4 epochs the blindfolded clone was not competent (5.9 on 3 seeds; the figure
+    # is 6); a probe of 8 epochs on its training levels only (seeds 0, 1: 4.2 / 4.8 at 4 epochs, 5.5 / 6.8 at 6,
+    # 6.7 / 7.0 at 8; README) set 8.
     "heist-cpu": [
         "--game=heist", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
-        "--episodes_per_level=3", "--seeds=[0,1,2,3,4]", "--epochs=4", "--eval_points=3", "--batch_size=16",
+        "--episodes_per_level=3", "--seeds=[0,1,2,3,4]", "--epochs=8", "--eval_points=4", "--batch_size=16",
         *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
     # A few minutes: the end-to-end test's preset.
