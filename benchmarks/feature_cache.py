@@ -52,15 +52,18 @@ def batches(args: argparse.Namespace, pool: dict[str, torch.Tensor], n: int, see
         yield batch
 
 
-def timed(policy: BlindfoldedBCPolicy, steps: list[dict]) -> float:
+def timed(policy: BlindfoldedBCPolicy, steps) -> float:
+    """Seconds per training step over `steps` (a list, or a generator: batches made on the fly are not timed)."""
     optim = torch.optim.Adam(policy.get_optim_params(), lr=3e-4)
-    start = time.perf_counter()
+    total, n = 0.0, 0
     for batch in steps:
+        start = time.perf_counter()
         loss, _ = policy.forward(batch)
         optim.zero_grad()
         loss.backward()
         optim.step()
-    return (time.perf_counter() - start) / len(steps)
+        total, n = total + time.perf_counter() - start, n + 1
+    return total / n
 
 
 def main() -> None:
@@ -87,7 +90,7 @@ def main() -> None:
     rows["cold cache (first pass)"] = timed(cached, steps)
     cold_misses = cache.misses
     # Fill the cache with every frame of the pool, then time the same steps again.
-    timed(cached, list(batches(args, pool, 4 * args.frames // args.batch + 1, seed=2)))
+    timed(cached, batches(args, pool, 4 * args.frames // args.batch + 1, seed=2))
     hits_before = cache.hits
     misses_before = cache.misses
     rows["warm cache (later epochs)"] = timed(cached, steps)

@@ -15,7 +15,7 @@ from lerobot_blindfold.blindfolds.masks import add_noise  # noqa: E402
 from lerobot_blindfold.peg.env import PegInsertionEnv, yaw_of  # noqa: E402
 from lerobot_blindfold.experts.peg import BlindfoldedPegExpert, InformedPegExpert  # noqa: E402
 from lerobot_blindfold.peg.mask import apply_hole_mask, operator_view  # noqa: E402
-from lerobot_blindfold.peg.perception import HoleLocator, quat_to_mat  # noqa: E402
+from lerobot_blindfold.experts.peg_perception import HoleLocator, quat_to_mat  # noqa: E402
 from lerobot_blindfold.peg.shapes import SHAPES, TRAIN_SHAPES  # noqa: E402
 
 

@@ -108,7 +108,7 @@ def test_lerobot_train_on_peg_schema_video_cameras_and_state(tmp_path: Path) -> 
     from lerobot.datasets import LeRobotDataset
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
-    from lerobot_blindfold.policies.blindfolded_bc.synthetic_data import write_memory_dataset
+    from synthetic_data import write_memory_dataset
 
     root = tmp_path / "peg"
     write_memory_dataset(root, repo_id="local/peg_like", n_episodes=2, episode_len=5, image_size=128, state_dim=7,

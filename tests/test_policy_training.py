@@ -14,7 +14,7 @@ from safetensors.torch import save_file
 
 from lerobot_blindfold.policies.blindfolded_bc import BlindfoldedBCConfig
 from lerobot_blindfold.policies.blindfolded_bc.encoders import make_resnet10
-from lerobot_blindfold.policies.blindfolded_bc.synthetic_data import continuous_code, write_memory_dataset
+from synthetic_data import continuous_code, write_memory_dataset
 
 REPO = "local/memory_task"
 

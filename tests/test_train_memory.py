@@ -21,7 +21,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 
 from lerobot_blindfold.policies.blindfolded_bc import BlindfoldedBCConfig
 from lerobot_blindfold.policies.blindfolded_bc.episode_sampler import EpisodeChunkSampler, steps_per_epoch
-from lerobot_blindfold.policies.blindfolded_bc.synthetic_data import write_memory_dataset
+from synthetic_data import write_memory_dataset
 
 REPO = "local/memory_task"
 pytestmark = pytest.mark.usefixtures("one_torch_thread")

@@ -20,10 +20,7 @@ from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from lerobot_blindfold.experiments.config import ExperimentConfig
+from typing import Any, Protocol
 
 LAUNCHERS = ("local", "ray")
 POLL_S = 2.0  # how often the driver refreshes the running trainings' steps
@@ -50,6 +47,16 @@ class RayConfig:
             raise ValueError(f"ray.gpus_per_run={self.gpus_per_run} must be >= 0")
         if self.max_retries < 0:
             raise ValueError(f"ray.max_retries={self.max_retries} must be >= 0")
+
+
+class ExperimentConfig(Protocol):
+    """What the launchers read of an experiment's config (`experiments.config.ExperimentConfig`, which imports
+    this module: naming the fields here keeps the import one way). Jobs get the whole config, untouched."""
+
+    launcher: str
+    parallel: int
+    processes_per_run: int
+    ray: RayConfig
 
 
 # -- children that die with their parent --------------------------------------------------------------------------

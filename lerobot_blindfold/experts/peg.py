@@ -9,7 +9,7 @@ world-on-peg force (13:16) and torque (16:19).
   the air 5 mm above the board, then lowers the peg gently (3 mm per step) into the hole and pushes it in,
   backing up to re-align if it lands on the rim.
 * ``BlindfoldedPegExpert``: never touches the env. It locates the hole centre from the painted disc in its
-  masked images (``perception.py``), descends until the F/T shows contact, then presses (~4 N) and twists
+  masked images (``peg_perception.py``), descends until the F/T shows contact, then presses (~4 N) and twists
   back and forth over the yaw range the reset allows until the peg drops (a height drop below the contact
   height, the strongest cue by far); then it pushes in. A corner jamming against a wall (a twist torque
   spike) makes it back off; a full sweep without a drop nudges its xy belief along a square spiral; a drop
@@ -27,7 +27,7 @@ import numpy as np
 from .base import Expert
 
 from lerobot_blindfold.peg.controller import ACTION_SCALE_POS, ACTION_SCALE_ROT
-from lerobot_blindfold.peg.perception import HoleLocator, quat_to_mat
+from lerobot_blindfold.experts.peg_perception import HoleLocator, quat_to_mat
 from lerobot_blindfold.peg.scene import PEG_BELOW_TCP
 from lerobot_blindfold.peg.shapes import BOARD_HEIGHT, SHAPES, fold_yaw, get_shape, quat_yaw
 

@@ -64,7 +64,8 @@ def euler_xyz(angles: np.ndarray) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def quat_of(mat: np.ndarray) -> np.ndarray:
+def mat_to_quat(mat: np.ndarray) -> np.ndarray:
+    """The unit quaternion (w, x, y, z) of a 3x3 rotation matrix."""
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=np.float64).reshape(9))
     return q
@@ -119,13 +120,13 @@ class CartesianImpedance:
 
     def set_goal(self, pos: np.ndarray, mat: np.ndarray) -> None:
         self.goal_pos = np.asarray(pos, dtype=np.float64).copy()
-        self.goal_quat = quat_of(mat)
+        self.goal_quat = mat_to_quat(mat)
 
     def refresh(self, posture: bool = True) -> None:
         """Move the target to the clipped set point; with ``posture``, also update the nullspace torque."""
         d, g = self.data, self.gains
         p = d.site_xpos[self.site]
-        q = quat_of(d.site_xmat[self.site])
+        q = mat_to_quat(d.site_xmat[self.site])
         d.mocap_pos[self.mocap] = p + np.clip(self.goal_pos - p, -self.clip_pos, self.clip_pos)
         w = np.clip(rotvec_between(q, self.goal_quat), -g.clip_rot, g.clip_rot)
         d.mocap_quat[self.mocap] = rotate_quat(q, w)
@@ -156,12 +157,12 @@ def solve_ik(model: mujoco.MjModel, data: mujoco.MjData, site: int, arm_qpos: np
     q = np.asarray(q_start, dtype=np.float64).copy()
     lo, hi = model.jnt_range[model.dof_jntid[arm_dofs]].T
     jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    goal_q = quat_of(mat)
+    goal_q = mat_to_quat(mat)
     for _ in range(iters):
         data.qpos[arm_qpos] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        err = np.concatenate([pos - data.site_xpos[site], rotvec_between(quat_of(data.site_xmat[site]), goal_q)])
+        err = np.concatenate([pos - data.site_xpos[site], rotvec_between(mat_to_quat(data.site_xmat[site]), goal_q)])
         if np.linalg.norm(err) < tol:
             break
         mujoco.mj_jacSite(model, data, jp, jr, site)

@@ -31,7 +31,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (the pack
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .controller import GAINS, add_impedance_actuators  # noqa: E402
+from .controller import GAINS, add_impedance_actuators, mat_to_quat  # noqa: E402
 from .board_markers import MARKER_LIFT, marker_cell_mesh  # noqa: E402
 from .meshes import board_visual_meshes, prism_vertices  # noqa: E402
 from .shapes import BOARD_HEIGHT, SHAPES, board_outline, board_pieces, get_shape, hole_outline  # noqa: E402
@@ -100,12 +100,6 @@ def make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Rend
 
 
 # -- small rotation helpers ---------------------------------------------------------------------------------
-def mat_to_quat(mat: np.ndarray) -> np.ndarray:
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=np.float64).reshape(9))
-    return q
-
-
 def look_at_quat(pos: np.ndarray, target: np.ndarray, up_hint: np.ndarray) -> np.ndarray:
     """Camera orientation (MuJoCo cameras look along -z with +y up) looking from ``pos`` at ``target``."""
     fwd = np.asarray(target, float) - np.asarray(pos, float)

@@ -196,7 +196,7 @@ class Recorder:
                 raise PermissionError(f"cannot write {self.root}: {folder} is read-only; choose another "
                                       "--dataset.root or make it writable")
 
-    def _open(self) -> dict[str, Any]:
+    def open_dataset(self) -> dict[str, Any]:
         """The dataset's meta, after checking that a resume builds on a sound dataset recorded the same way;
         a new dataset is created in a side folder and renamed into place, so a kill leaves nothing half-made."""
         if not self._is_new():
@@ -232,7 +232,7 @@ class Recorder:
             raise
         return meta
 
-    def _flush(self, journal: Journal, meta: dict[str, Any]) -> None:
+    def append_journal(self, journal: Journal, meta: dict[str, Any]) -> None:
         """Append every journaled episode to the dataset, then finalize; crash-safe through the snapshot, and
         a Ctrl-C waits for the batch to be in (so the dataset loads as soon as the recorder has stopped)."""
         with uninterrupted():
@@ -339,9 +339,9 @@ class Recorder:
                 remove_made(self.root.parent, made)
 
     def _run(self, env: Any, expert: Any) -> dict[str, Any]:
-        meta = self._open()
+        meta = self.open_dataset()
         journal = Journal(self.root)
-        self._flush(journal, meta)  # episodes a killed run had finished
+        self.append_journal(journal, meta)  # episodes a killed run had finished
         done = {ep["name"] for ep in meta["episodes"]} | {d["name"] for d in journal.discarded()}
         todo = (spec for spec in self.plan if spec.name not in done)  # lazy, as the plan
         blindfold = self.blindfold
@@ -367,7 +367,7 @@ class Recorder:
                     journal.discard(info)
                 bar.set_postfix(frames=frames, kept=kept)
                 if since_flush >= self.cfg.dataset.flush_every:
-                    self._flush(journal, meta)
+                    self.append_journal(journal, meta)
                     since_flush = 0
         except KeyboardInterrupt:  # Ctrl-C: the episodes finished so far go into the dataset below
             if (self.root / SNAPSHOT_DIR).exists():
@@ -378,7 +378,7 @@ class Recorder:
         finally:
             bar.close()
         try:
-            self._flush(journal, meta)
+            self.append_journal(journal, meta)
         except KeyboardInterrupt:  # a second Ctrl-C, held off until the batch was in: stop as asked
             interrupted = True
         if interrupted:

@@ -56,10 +56,10 @@ class _DatasetWriter(Recorder):
         self.source = LatencySource(self.source)
 
     def open(self) -> dict[str, Any]:
-        return self._open()
+        return self.open_dataset()
 
     def append(self, journal: Journal, meta: dict[str, Any]) -> None:
-        self._flush(journal, meta)
+        self.append_journal(journal, meta)
 
 
 def env_config(study: StudyConfig, game: str) -> Any:

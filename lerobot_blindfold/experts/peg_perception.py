@@ -13,9 +13,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .meshes import SLOT_DISC_RADIUS
-from .scene import WRIST_CAMERAS, WRIST_FOVY, wrist_camera_in_tcp
-from .shapes import BOARD_HEIGHT
+from lerobot_blindfold.peg.meshes import SLOT_DISC_RADIUS
+from lerobot_blindfold.peg.scene import WRIST_CAMERAS, WRIST_FOVY, wrist_camera_in_tcp
+from lerobot_blindfold.peg.shapes import BOARD_HEIGHT
 
 DARK_MARGIN = 70  # blurred paint lies within this of its darkest; lit surfaces are >= 120 above the paint
 
