@@ -49,7 +49,7 @@ class RayConfig:
             raise ValueError(f"ray.max_retries={self.max_retries} must be >= 0")
 
 
-class ExperimentConfig(Protocol):
+class LaunchSettings(Protocol):
     """What the launchers read of an experiment's config (`experiments.config.ExperimentConfig`, which imports
     this module: naming the fields here keeps the import one way). Jobs get the whole config, untouched."""
 
@@ -123,11 +123,11 @@ class Job:
     cost: Callable[..., float] | None = None
     """Its expected work, called like ``fn`` once it is ready (a training job: its steps); None: 0."""
 
-    def expected_cost(self, cfg: ExperimentConfig, results: dict[tuple, Any]) -> float:
+    def expected_cost(self, cfg: LaunchSettings, results: dict[tuple, Any]) -> float:
         return self.cost(cfg, *self.args, *(results[k] for k in self.after)) if self.cost else 0.0
 
 
-def run_local(cfg: ExperimentConfig, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
+def run_local(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
     """Run ``jobs`` in dependency order on ``cfg.parallel`` threads, each driving single-threaded children. A
     free worker takes the costliest ready job (longest first: with --epochs a blindfolded run has ~3x the steps of
     an informed one, and started last it would run alone while the other workers idle)."""
@@ -149,7 +149,7 @@ def run_local(cfg: ExperimentConfig, out: Path, jobs: list[Job], bar: Any) -> di
     return results
 
 
-def run_ray(cfg: ExperimentConfig, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
+def run_ray(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
     """Run ``jobs`` as Ray tasks: a job's inputs are the object refs of the jobs it comes after, so Ray starts it
     when they are done; resources per `cfg.ray`; Ray re-runs a job whose worker died (it resumes from disk)."""
     try:
@@ -185,5 +185,5 @@ def run_ray(cfg: ExperimentConfig, out: Path, jobs: list[Job], bar: Any) -> dict
             ray.shutdown()
 
 
-def run_jobs(cfg: ExperimentConfig, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
+def run_jobs(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
     return (run_ray if cfg.launcher == "ray" else run_local)(cfg, out, jobs, bar)

@@ -55,12 +55,6 @@ class _DatasetWriter(Recorder):
         super().__init__(cfg)
         self.source = LatencySource(self.source)
 
-    def open(self) -> dict[str, Any]:
-        return self.open_dataset()
-
-    def append(self, journal: Journal, meta: dict[str, Any]) -> None:
-        self.append_journal(journal, meta)
-
 
 def env_config(study: StudyConfig, game: str) -> Any:
     """The LeRobot env config of ``game``'s block: its levels and difficulty, Procgen's actions and assets."""
@@ -116,9 +110,9 @@ class StudyDatasets:
                     self._locks.append(lock)
                     writer = _DatasetWriter(record_config(self.study, game.game, cond.name, self.roots[key]))
                     self.writers[key] = writer
-                    self.metas[key] = writer.open()
+                    self.metas[key] = writer.open_dataset()
                     self.journals[key] = Journal(self.roots[key])
-                    writer.append(self.journals[key], self.metas[key])
+                    writer.append_journal(self.journals[key], self.metas[key])
                     for row in self.metas[key]["episodes"]:
                         self.rows[key][row["name"]] = {**row, "kept": True}
                     for row in self.journals[key].discarded():
@@ -157,7 +151,7 @@ class StudyDatasets:
         for k in [key] if key else list(self.roots):
             with self._flush_lock[k]:
                 before = len(self.metas[k]["episodes"])
-                self.writers[k].append(self.journals[k], self.metas[k])
+                self.writers[k].append_journal(self.journals[k], self.metas[k])
                 total += len(self.metas[k]["episodes"]) - before
         return total
 

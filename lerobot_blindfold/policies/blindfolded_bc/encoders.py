@@ -135,6 +135,8 @@ class ResNet10Encoder(nn.Module):
     BatchNorm statistics stay in eval mode), as the paper's frozen ImageNet ResNet-10. The projection always trains.
     """
 
+    trunk_dim = 512  # the pooled backbone features (what a frozen trunk's cache holds)
+
     def __init__(self, out_dim: int, pretrained_path: str | None = None, freeze: bool = False) -> None:
         super().__init__()
         backbone = make_resnet10()
@@ -145,7 +147,7 @@ class ResNet10Encoder(nn.Module):
         self.freeze = freeze
         if freeze:
             self.backbone.requires_grad_(False)
-        self.proj = nn.Linear(512, out_dim)
+        self.proj = nn.Linear(self.trunk_dim, out_dim)
         self.out_dim = out_dim
 
     def train(self, mode: bool = True) -> ResNet10Encoder:
@@ -153,8 +155,6 @@ class ResNet10Encoder(nn.Module):
         if self.freeze:
             self.backbone.eval()  # frozen BatchNorm must not update its running statistics
         return self
-
-    trunk_dim = 512
 
     def trunk(self, images: Tensor) -> Tensor:
         """The backbone's pooled features `(N, 512)`; constant per frame when frozen (see `feature_cache.py`)."""

@@ -9,17 +9,22 @@ indices, image augmentation, or new weights re-encode instead of serving stale f
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import torch
 from torch import Tensor, nn
 
 
+@functools.lru_cache(maxsize=8)
+def _ramp(size: int, device: torch.device) -> Tensor:
+    return torch.linspace(1.0, 2.0, size, dtype=torch.float64, device=device)
+
+
 def frame_checksums(images: Tensor) -> Tensor:
     """`(N, 2)` float64: each image's sum and its position-weighted sum (a cheap fingerprint of its pixels)."""
     flat = images.reshape(images.shape[0], -1).to(torch.float64)
-    ramp = torch.linspace(1.0, 2.0, flat.shape[1], dtype=torch.float64, device=flat.device)
-    return torch.stack((flat.sum(dim=1), (flat * ramp).sum(dim=1)), dim=1)
+    return torch.stack((flat.sum(dim=1), flat @ _ramp(flat.shape[1], flat.device)), dim=1)
 
 
 class FrozenFeatureCache:
@@ -38,10 +43,13 @@ class FrozenFeatureCache:
         self.__init__(self.n_cameras, self.dim)  # type: ignore[misc]
 
     def _grow(self, size: int, device: torch.device) -> None:
-        if size <= self.filled.shape[1] and self.features.device == device:
+        old = self.filled.shape[1]
+        if size <= old and self.features.device == device:
             return
-        size = max(size, self.filled.shape[1])
-        n, old = self.n_cameras, self.filled.shape[1]
+        # At least double: an episode-chunk sampler walks the indices upwards, and growing by a few frames at a
+        # time would copy the whole cache every step of the first epoch.
+        size = max(size, 2 * old)
+        n = self.n_cameras
         features = torch.zeros(n, size, self.dim, device=device)
         checksums = torch.zeros(n, size, 2, dtype=torch.float64, device=device)
         filled = torch.zeros(n, size, dtype=torch.bool, device=device)

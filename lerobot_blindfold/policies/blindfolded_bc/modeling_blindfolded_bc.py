@@ -144,7 +144,6 @@ class BlindfoldedBCModel(nn.Module):
         return torch.zeros_like(out).scatter(1, order.unsqueeze(-1).expand_as(out), out), last
 
 
-
 class BlindfoldedBCPolicy(PreTrainedPolicy):
     """Recurrent behavioural cloning (LeRobot policy type `blindfolded_bc`)."""
 
@@ -228,17 +227,16 @@ class BlindfoldedBCPolicy(PreTrainedPolicy):
                            batch["index"].reshape(b, -1)[:, 0] + n_valid.to(batch["index"].device))
         head = self.model.action_head
         out = self.model.head(feats)
-        target = batch[ACTION].reshape(b, t, -1).to(out.dtype if not head.discrete else batch[ACTION].dtype)
+        target = batch[ACTION].reshape(b, t, -1)
+        if not head.discrete:  # class indices stay integers
+            target = target.to(out.dtype)
         nll = head.nll(out, target)
-        with torch.no_grad():
-            hit = head.fit(out, target)
         weight = torch.ones_like(nll) if valid is None else valid.to(nll.dtype)
         n_valid = weight.sum().clamp(min=1.0)
-        metric_name = head.metric
         with torch.no_grad():
             info = {
                 "nll": ((nll * weight).sum() / n_valid).item(),
-                metric_name: ((hit * weight).sum() / n_valid).item(),
+                head.metric: ((head.fit(out, target) * weight).sum() / n_valid).item(),
                 "valid_frac": weight.mean().item(),
             }
             cache = self.model.feature_cache
