@@ -319,14 +319,16 @@ PRESETS: dict[str, list[str]] = {
         *PEG_PAPER, "--train_shapes=square,star", "--unseen_shapes=plus,ellipse",
         "--arms=[informed,noise@100,noise@170,noise@200]", "--episodes_per_level=200",
     ],
-    # Peg on 2 CPU cores: train hexagon and star (peg-k2's split), 64 px cameras into an IMPALA encoder, 50
-    # demonstrations per shape, SERL's short episodes (150 steps: the experts need 20-90), 8 attempts per shape and
-    # checkpoint. Measured (round board): NOT competent (informed 14%, blindfolded 19% on the training shapes;
-    # README) in 55 minutes on 2 cores; kept as the smallest complete peg run.
+    # Peg on 2 CPU cores: train hexagon and star (peg-k2's split), the paper's 400 demonstrations per shape, SERL's
+    # short episodes (150 steps: the experts need 20-90), 64 px cameras pooled to 32 px into an IMPALA trained end
+    # to end (no ImageNet trunk offline; a frozen random ResNet-10 never inserted the star), the mixture head (the
+    # yaw command is bimodal), lr halved at 3k and 4.5k steps (constant lr left checkpoints swinging 6% -> 59% ->
+    # 6% on the training shapes), 16 attempts per shape and checkpoint. Chosen on training-shape probes (README).
     "peg-cpu": [
         "--game=peg", *_peg_split(2), "--image_size=64", "--peg_max_steps=150", "--arms=[informed,blindfolded]",
-        "--episodes_per_level=50", "--seeds=[0,1,2,3,4]", "--steps=800", "--eval_points=5", "--batch_size=16",
-        *SMALL_POLICY, "--eval_episodes=8", "--eval_batch_size=32",
+        "--episodes_per_level=400", "--seeds=[0,1,2,3,4]", "--steps=6000", "--eval_points=3", "--batch_size=16",
+        *SMALL_POLICY, "--policy.action_head=gmm", "--policy.image_downsample=2",
+        "--policy.lr_decay_steps=[3000,4500]", "--eval_episodes=16", "--eval_batch_size=32",
     ],
     # A few minutes on a CPU: the peg end-to-end test's preset (small images, short episodes, few steps).
     "peg-tiny": [
