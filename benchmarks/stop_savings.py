@@ -16,7 +16,7 @@ import json
 import statistics
 from pathlib import Path
 
-from lerobot_blindfold.experiments.results import ScoreKind
+from lerobot_blindfold.envs.facts import ScoreKind, env_class
 from lerobot_blindfold.experiments.run import plateaued
 
 
@@ -35,8 +35,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--patience", type=int, nargs="+", default=[1, 2])
     args = p.parse_args(argv)
     config = json.loads((args.experiment / "config.json").read_text())
-    kind = ScoreKind.of(config["game"])
-    suite = "train_shapes" if config["game"] == "peg" else "train_levels"
+    facts = env_class(config["game"]).facts  # the game's score and suites
+    kind, suite = facts.score, facts.suites[0]
     rows = []
     for arm_dir in sorted((args.experiment / "evals").iterdir()):
         runs = [d for d in sorted(arm_dir.glob("seed*")) if d.is_dir()]

@@ -14,6 +14,7 @@ Per dataset (one expert each): mean +- std of steps per episode, coverage and st
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 from collections import Counter
@@ -22,8 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from lerobot_blindfold.envs.facts import facts_of
 from lerobot_blindfold.peg.shapes import quat_yaw
-from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv, MazeEnv
+from lerobot_blindfold.procgen.gym_env import ProcgenEnv
 from lerobot_blindfold.record.journal import (
     JOURNAL_DIR,
     SNAPSHOT_DIR,
@@ -41,7 +43,7 @@ def visitation(cells: list[tuple[int, int]], accessible: int) -> dict[str, float
     return {"coverage": len(counts) / accessible, "entropy": float(-(p * np.log2(p)).sum())}
 
 
-def replay_cells(env: MazeEnv | HeistEnv, level: int, actions: np.ndarray) -> tuple[list, int]:
+def replay_cells(env: ProcgenEnv, level: int, actions: np.ndarray) -> tuple[list, int]:
     """The agent's cell at every state of an episode (start included) and the level's accessible cells."""
     env.reset(options={"level_seed": int(level)})
     accessible = int((~env.walls()).sum())
@@ -98,15 +100,18 @@ def check_dataset(root: Path) -> dict[str, Any]:
         raise ValueError(f"cannot read {root}: {len(pending)} finished episodes are in {JOURNAL_DIR}/ but not in "
                          "the dataset (its recording stopped or is running); rerun it with --resume=true to add them")
     check_consistent(root, len(meta["episodes"]), action="read")
-    game = meta["env"].get("game")
-    if game not in ("maze", "heist", "peg"):
-        raise ValueError(f"{root} holds a {game!r} dataset; exploration metrics are for maze, heist and peg")
+    if facts_of(meta["env"].get("type", "")) is None:
+        from lerobot_blindfold.envs.facts import game_envs
+
+        raise ValueError(f"{root} holds a {meta['env'].get('game')!r} dataset; exploration metrics are for the "
+                         f"games of registered env configs: {', '.join(game_envs())}")
     if not meta["episodes"]:
         raise ValueError(f"cannot read {root}: it holds no episodes")
     return meta
 
 
-def _peg_rows(root: Path) -> list[dict[str, Any]]:
+def peg_rows(root: Path, env_meta: dict[str, Any]) -> list[dict[str, Any]]:
+    """Peg's exploration rows: the yaw travelled and its entropy, from the recorded TCP quaternions."""
     table = _frames(root, ["episode_index", "observation.state"])
     rows = []
     for ep, frame in table.groupby("episode_index", sort=True):
@@ -120,7 +125,8 @@ def dataset_metrics(root: Path) -> dict[str, Any]:
     meta = check_dataset(root)
     env_meta = meta["env"]
     game = env_meta["game"]
-    rows = _peg_rows(root) if game == "peg" else _game_rows(root, env_meta)
+    module, name = facts_of(env_meta["type"]).exploration.split(":")  # the game's own rows (its env config's facts)
+    rows = getattr(importlib.import_module(module), name)(root, env_meta)
     if len(rows) != len(meta["episodes"]):  # the counts agree, so the frames are labelled with other episodes
         raise ValueError(f"cannot read {root}: data/ holds {len(rows)} episodes but meta/info.json counts "
                          f"{len(meta['episodes'])}")
@@ -147,9 +153,12 @@ def _success_rate(root: Path, meta: dict[str, Any]) -> float:
     return float(np.mean(attempts)) if attempts else float("nan")
 
 
-def _game_rows(root: Path, env_meta: dict[str, Any]) -> list[dict[str, Any]]:
-    game = env_meta["game"]
-    env_cls = MazeEnv if game == "maze" else HeistEnv
+def replay_rows(root: Path, env_meta: dict[str, Any]) -> list[dict[str, Any]]:
+    """A Procgen game's exploration rows: each episode's actions replayed on its level (map coverage, entropy)."""
+    from lerobot.envs.configs import EnvConfig
+
+    env_cfg_cls = EnvConfig.get_choice_class(env_meta["type"])
+    env_cls = env_cfg_cls.env_cls
     missing = [k for k in ("distribution_mode", "use_backgrounds") if k not in env_meta]
     if missing:
         raise ValueError(f"cannot read {root}: meta/blindfold.json's env has no {missing[0]!r}")
@@ -159,7 +168,7 @@ def _game_rows(root: Path, env_meta: dict[str, Any]) -> list[dict[str, Any]]:
     for ep, frame in table.groupby("episode_index", sort=True):
         actions = frame["action"].to_numpy()
         if env_meta.get("action_set") == "reduced":
-            actions = np.asarray(REDUCED_ACTIONS[game])[actions]
+            actions = np.asarray(env_cfg_cls.facts.moves)[actions]
         cells, accessible = replay_cells(env, int(frame["level_seed"].iloc[0]), actions)
         rows.append({"episode_index": int(ep), "steps": len(actions), **visitation(cells, accessible)})
     return rows

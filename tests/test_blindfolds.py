@@ -90,4 +90,4 @@ def test_bad_configs_raise_clear_errors(make, message) -> None:
 
 def test_local_view_without_agent_position_says_so() -> None:
     with pytest.raises(KeyError, match="agent_center"):
-        LocalViewBlindfold().observation({"pixels": _frame()})
+        LocalViewBlindfold(radius=0.125).observation({"pixels": _frame()})

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from lerobot_blindfold.experiments.config import Arm, ExperimentConfig
+from lerobot_blindfold.blindfolds.config import HoleMaskConfig, LocalViewConfig, NoBlindfoldConfig
+from lerobot_blindfold.envs.configs import BlindfoldMazeEnv, BlindfoldPegEnv
+from lerobot_blindfold.experiments.config import ArmConfig, ExperimentConfig, parse_arm
 from lerobot_blindfold.experiments.report import compare
 from lerobot_blindfold.experiments.run import parse_args, run_experiment
 
@@ -174,7 +176,7 @@ def test_tiny_peg_experiment_end_to_end(tmp_path) -> None:
 
 
 def test_peg_arms_and_presets() -> None:
-    assert Arm.parse("noise@170") == Arm("noise@170", "blindfolded", noise=170)
+    assert parse_arm("noise@170", BlindfoldPegEnv.facts) == ArmConfig("noise@170", "blindfolded", HoleMaskConfig(170))
     noise = parse_args(["--preset=peg-noise"])
     assert noise.game == "peg" and noise.suites == ("train_shapes", "unseen_shapes")
     assert [a.noise for a in noise.arm_specs] == [None, 100, 170, 200]
@@ -182,19 +184,53 @@ def test_peg_arms_and_presets() -> None:
         cfg = parse_args([f"--preset=peg-k{k}"])
         assert len(cfg.train_shapes.split(",")) == k and cfg.unseen_shapes == "rest"
     for argv, message in [
-        (["--preset=peg-tiny", "--arms=[blindfolded@0.1]"], "for peg use blindfolded or noise@<P>"),
-        (["--preset=maze-quick", "--arms=[noise@100]"], "is for game=peg"),
+        (["--preset=peg-tiny", "--arms=[blindfolded@0.1]"], r"sets the radius of peg's blindfold \(hole_mask\), "
+         r"which has none; valid for peg: informed, informed-ext, blindfolded, noise@<P>$"),
+        (["--preset=maze-quick", "--arms=[noise@100]"], "sets the max_noise of maze's blindfold"),
         (["--preset=peg-tiny", "--unseen_shapes=square,star"], r"overlap in \['square'\]"),
-        (["--preset=peg-tiny", "--arms=[noise@300]"], "integer in 0..255"),
+        (["--preset=peg-tiny", "--arms=[noise@300]"], r"max_noise=300 must be in \[0, 255\]"),
+        (["--preset=peg-tiny", "--arms=[noise@1.5]"], "'1.5' after '@' is not an integer"),
+        (["--preset=peg-tiny", "--baselines=[random-moves]"], r"'random-moves' does not fit peg; choose from \['random'\]"),
     ]:
         with pytest.raises(SystemExit, match=message):
             parse_args(argv)
 
 
-def test_arm_names() -> None:
-    assert Arm.parse("blindfolded@0.1") == Arm("blindfolded@0.1", "blindfolded", radius=0.1)
-    with pytest.raises(ValueError, match="positive number"):
-        Arm.parse("blindfolded@-1")
+def test_arm_short_forms_are_configs() -> None:
+    """A short form is sugar for an ArmConfig: the game's own blindfold (its env config's facts) with a field set."""
+    maze = BlindfoldMazeEnv.facts
+    assert parse_arm("blindfolded@0.1", maze) == ArmConfig("blindfolded@0.1", "blindfolded", LocalViewConfig(0.1))
+    assert parse_arm("informed", maze) == ArmConfig("informed", "informed", NoBlindfoldConfig())
+    assert parse_arm("blindfolded", maze).blindfold_for(maze) == LocalViewConfig()
+    assert parse_arm("blindfolded", BlindfoldPegEnv.facts).blindfold_for(BlindfoldPegEnv.facts) == HoleMaskConfig()
+    with pytest.raises(ValueError, match="must be a finite number > 0"):  # the blindfold's own check, the only one
+        parse_arm("blindfolded@-1", maze)
+
+
+def test_an_arm_holds_any_registered_blindfold() -> None:
+    """--arms takes mappings beside the short forms; short forms stay strings in the encoded config (a folder
+    written before arms were configs resumes), mappings are ArmConfigs; a bad one is refused in one line."""
+    import draccus
+
+    cfg = parse_args(["--preset=maze-tiny", "--arms=[informed,{name: wide, blindfold: {type: local_view, radius: 0.3}},"
+                      "{name: noisy, expert: informed, blindfold: {type: noise, max_noise: 50}}]"])
+    assert [a.name for a in cfg.arm_specs] == ["informed", "wide", "noisy"]
+    assert cfg.arm_specs[1].blindfold == LocalViewConfig(0.3) and cfg.arm_specs[1].radius == 0.3
+    assert cfg.arm_specs[2].expert == "informed" and cfg.arm_specs[2].noise == 50
+    assert draccus.encode(cfg)["arms"][0] == "informed"
+    assert draccus.encode(cfg)["arms"][1] == {"name": "wide", "expert": "blindfolded", "extended": False,
+                                              "blindfold": {"type": "local_view", "radius": 0.3}}
+    for arms, message in [
+        ("[{name: a, blindfold: {type: nope}}]", r"^error: arm 'a': blindfold type 'nope' is not valid; choose one of "
+                                                 r"\[.*'local_view'.*\]"),
+        ("[{name: a, blindfold: {type: local_view, radius: -2}}]", "radius=-2.0 must be a finite number > 0"),
+        ("[{name: a, blindfold: {type: hole_mask}}]", "^error: arm 'a': hole_mask is for the peg insertion env"),
+        ("[{name: a, expert: wizard}]", r"^error: arm 'a': expert 'wizard' is not valid; choose one of \["),
+        ("[peeking]", "^error: unknown arm 'peeking'; valid for maze: informed, informed-ext, blindfolded, "
+                      "blindfolded@<radius>"),
+    ]:
+        with pytest.raises(SystemExit, match=message):
+            parse_args(["--preset=maze-tiny", f"--arms={arms}"])
 
 
 def test_levels_of_baselines_and_clones_are_the_same(tmp_path) -> None:
@@ -223,7 +259,7 @@ def test_levels_of_baselines_and_clones_are_the_same(tmp_path) -> None:
 
 
 def test_epochs_to_steps_and_checkpoint_selection() -> None:
-    from lerobot_blindfold.experiments.report import score_kind, select_checkpoint
+    from lerobot_blindfold.experiments.report import select_checkpoint
     from lerobot_blindfold.experiments.run import epochs_to_steps
 
     assert epochs_to_steps(40, 5600, 16) == 14000
@@ -231,7 +267,7 @@ def test_epochs_to_steps_and_checkpoint_selection() -> None:
     assert epochs_to_steps(1e-9, 100, 16) == 1
     with pytest.raises(ValueError, match="epochs=0"):
         ExperimentConfig(epochs=0)
-    kind = score_kind("maze")
+    kind = BlindfoldMazeEnv.facts.score
 
     def ev(train, unseen):
         return {"train_levels": {"score": train}, "unseen_levels": {"score": unseen}}
@@ -251,10 +287,9 @@ def test_epochs_to_steps_and_checkpoint_selection() -> None:
 
 
 def test_plateau_stop_reads_the_training_suite_only() -> None:
-    from lerobot_blindfold.experiments.results import ScoreKind
     from lerobot_blindfold.experiments.run import plateaued
 
-    kind = ScoreKind.of("maze")
+    kind = BlindfoldMazeEnv.facts.score
 
     class TrainOnly(dict):
         def __getitem__(self, key):
@@ -311,7 +346,7 @@ def test_comparison_statistics() -> None:
 
 @pytest.mark.parametrize(("key", "values"), [("radius", [1.5, 0.25, 0.08]), ("noise", [100, 170, 200])])
 def test_blindfold_strength_plot(tmp_path, key, values) -> None:
-    from lerobot_blindfold.experiments.report import plot_sweep, score_kind
+    from lerobot_blindfold.experiments.report import plot_sweep
     from lerobot_blindfold.experiments.results import ArmResult, Results, TrainingCurve
 
     unseen = "unseen_shapes" if key == "noise" else "unseen_levels"
@@ -326,7 +361,7 @@ def test_blindfold_strength_plot(tmp_path, key, values) -> None:
     arms = {"informed": arm(None, 3.0, 14.0, 1.0)}
     arms.update({f"arm{i}": arm(v, 4.0 + i, 20.0 + 10 * i, 1.0 - 0.1 * i) for i, v in enumerate(values)})
     results = Results(preset="t", output_dir="", config={"game": "peg" if key == "noise" else "maze"},
-                      suites=["train", unseen], score=score_kind("peg" if key == "noise" else "maze"), arms=arms,
+                      suites=["train", unseen], score=(BlindfoldPegEnv if key == "noise" else BlindfoldMazeEnv).facts.score, arms=arms,
                       baselines={}, best_baseline=None, unseen_comparisons={}, unseen_vs_best_baseline={},
                       timings_s={})
     plot_sweep(results, tmp_path / "sweep.png", key)
@@ -370,3 +405,26 @@ def test_a_users_steps_beat_a_presets_epochs() -> None:
     cfg = parse_args(["--preset=maze-quick", "--steps=50"])
     assert (cfg.epochs, cfg.steps) == (None, 50)
     assert parse_args(["--preset=maze-quick", "--steps=50", "--epochs=2"]).epochs == 2
+
+
+@pytest.mark.slow
+def test_short_form_arms_and_their_explicit_configs_give_the_same_results(tiny_experiment, tmp_path) -> None:
+    """An arm's short form is only sugar: the tiny experiment with its arms written as explicit ArmConfigs (the
+    game's blindfold named in full) records, trains and scores exactly as with `--arms=[informed,blindfolded]`.
+    Only the config as written, the folder and the timings differ."""
+    out, short = tiny_experiment
+    explicit = run_experiment([*TINY, f"--output_dir={tmp_path / 'exp'}",
+                               "--arms=[{name: informed, expert: informed, blindfold: {type: none}},"
+                               "{name: blindfolded, expert: blindfolded, blindfold: {type: local_view}}]"])
+
+    def comparable(results: dict, folder) -> str:
+        kept = {k: v for k, v in results.items() if k not in ("config", "timings_s", "output_dir")}
+        return json.dumps(kept, sort_keys=True).replace(str(folder), "<out>")
+
+    assert comparable(explicit, tmp_path / "exp") == comparable(short, out)
+    assert explicit["config"]["arms"][1] == {"name": "blindfolded", "expert": "blindfolded", "extended": False,
+                                             "blindfold": {"type": "local_view", "radius": None}}
+    assert short["config"]["arms"] == ["informed", "blindfolded"]  # short forms stay strings: old folders resume
+    for arm in ("informed", "blindfolded"):  # the datasets record the same blindfold and the same frames
+        meta = [json.loads((root / "data" / arm / "meta" / "blindfold.json").read_text()) for root in (out, tmp_path / "exp")]
+        assert meta[0]["blindfold"] == meta[1]["blindfold"] and meta[0]["episodes"] == meta[1]["episodes"]

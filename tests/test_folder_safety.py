@@ -112,7 +112,7 @@ def test_user_errors_on_output_dir_and_arms_are_one_line_before_anything(tmp_pat
                                          r"--output_dir$"):
         run_experiment(["--preset=maze-tiny", f"--output_dir={a_file}"])
     for arm in ("blindfolded@nan", "blindfolded@inf"):  # nan passed `radius <= 0` and failed after the baselines
-        with pytest.raises(SystemExit, match=rf"arm '{arm}': the radius after '@' must be a finite positive number"):
+        with pytest.raises(SystemExit, match=rf"arm '{arm}': --blindfold.radius={arm[12:]} must be a finite number > 0"):
             parse_args(["--preset=maze-tiny", f"--arms=[informed,{arm}]", f"--output_dir={tmp_path / 'x'}"])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
 

@@ -3,17 +3,23 @@
 from __future__ import annotations
 
 import abc
-import math
 from dataclasses import dataclass
 
 import draccus
 from lerobot.processor import DataProcessorPipeline, ProcessorStep
 
+from lerobot_blindfold.peg import GAME as PEG
+from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS
+from lerobot_blindfold.procgen.heist import HeistCore
+from lerobot_blindfold.procgen.maze import MazeCore
+
 from .markers import COVERS, FALLBACKS, SIM_WRIST_CAMERAS, SIM_WRIST_FOVY, load_board, load_calibration
 from .steps import HoleMaskBlindfold, LocalViewBlindfold, MarkerHoleMaskBlindfold, NoBlindfold, NoiseBlindfold
 
-# The authors' GUI: radius = min(h, w) // 8 (maze) and // 6 (heist) on the 512 px render.
-DEFAULT_RADIUS = {"maze": 1 / 8, "heist": 1 / 6}
+# The authors' GUI: radius = min(h, w) // 8 (maze) and // 6 (heist) on the 512 px render. A new game gives its
+# radius in its env config's facts (``LocalViewConfig(radius=...)``) instead of adding a row here.
+DEFAULT_RADIUS = {MazeCore.name: 1 / 8, HeistCore.name: 1 / 6}
+PROCGEN_GAMES = tuple(REDUCED_ACTIONS)  # games without a board (no hole to mask)
 
 
 @dataclass
@@ -26,7 +32,7 @@ class BlindfoldConfig(draccus.ChoiceRegistry, abc.ABC):
 
     @abc.abstractmethod
     def steps(self, game: str) -> list[ProcessorStep]:
-        """The processor steps for ``game`` ("maze", "heist", "peg")."""
+        """The processor steps for ``game`` (an env config's ``facts.name``: maze, heist, peg, ...)."""
 
     def pipeline(self, game: str) -> DataProcessorPipeline:
         """A pipeline from an observation dict to the operator's observation dict."""
@@ -52,11 +58,8 @@ class LocalViewConfig(BlindfoldConfig):
     """Visible disc radius as a fraction of the frame width; None: 1/8 for maze, 1/6 for heist (the authors' GUI)."""
 
     def __post_init__(self) -> None:
-        # inf would be stored as Infinity in meta/blindfold.json, which is not JSON; a disc wider than the frame
-        # (e.g. 10) already hides nothing.
-        if self.radius is not None and not (math.isfinite(self.radius) and self.radius > 0):
-            raise ValueError(f"--blindfold.radius={self.radius!r} must be a finite number > 0 (a fraction of the "
-                             "frame width), or left out for the game's default")
+        if self.radius is not None:  # the step holds the one rule for a radius; a bad flag stops here, early
+            LocalViewBlindfold(radius=self.radius)
 
     def steps(self, game: str) -> list[ProcessorStep]:
         if self.radius is None and game not in DEFAULT_RADIUS:
@@ -91,7 +94,7 @@ class HoleMaskConfig(BlindfoldConfig):
             raise ValueError(f"--blindfold.max_noise={self.max_noise!r} must be in [0, 255]")
 
     def steps(self, game: str) -> list[ProcessorStep]:
-        if game != "peg":
+        if game != PEG:
             raise ValueError(f"hole_mask is for the peg insertion env, not {game!r}; use local_view or noise")
         steps: list[ProcessorStep] = [HoleMaskBlindfold()]
         if self.max_noise:
@@ -155,17 +158,17 @@ class MarkerHoleMaskConfig(BlindfoldConfig):
             raise ValueError(f"--blindfold.fovy_deg={self.fovy_deg!r} must be in (0, 180) degrees")
 
     def steps(self, game: str) -> list[ProcessorStep]:
-        if game in ("maze", "heist"):
+        if game in PROCGEN_GAMES:
             raise ValueError(f"marker_hole_mask is for the peg board (sim or real robot), not {game!r}; "
                              "use local_view or noise")
         cameras, fovy, fovy_keys = None, self.fovy_deg, None
-        if game == "peg":
+        if game == PEG:
             # Only the sim's wrist cameras have this field of view; anything else (the front render) has no
             # intrinsics and is painted whole: a wrong lens would place the disc off the hole.
             fovy_keys = list(SIM_WRIST_CAMERAS)
         if self.calibration is not None:
             cameras = {k: v.to_dict() for k, v in load_calibration(self.calibration).items()}
-        elif fovy is None and game == "peg":
+        elif fovy is None and game == PEG:
             fovy = SIM_WRIST_FOVY  # the sim's wrist cameras, exactly
         elif fovy is None:
             raise ValueError("marker_hole_mask needs the cameras' intrinsics: --blindfold.calibration=FILE (from "

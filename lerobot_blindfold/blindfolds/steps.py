@@ -8,6 +8,7 @@ Images are HxWx3 uint8 NumPy arrays (the operator's views); ``image_keys=None`` 
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -63,16 +64,20 @@ class LocalViewBlindfold(_Blindfold):
     which the env computes from the game state; its radius is ``radius * min(h, w)`` px.
     """
 
-    radius: float = 1 / 8
-    """Disc radius as a fraction of the frame's shorter side; the authors' GUI uses 1/8 (maze), 1/6 (heist)."""
+    radius: float
+    """Disc radius as a fraction of the frame's shorter side (``LocalViewConfig`` gives the games' defaults)."""
     center_key: str = "agent_center"
     """Observation key holding the agent's (row, col) as fractions of height and width."""
     image_keys: list[str] | None = None
     """Frames to mask; None masks every HxWx3 uint8 array in the observation."""
 
     def __post_init__(self) -> None:
-        if not 0 < self.radius:
-            raise ValueError(f"local_view radius={self.radius!r} must be > 0 (a fraction of the frame width)")
+        # The one check of a local-view radius (LocalViewConfig and the experiment's arms build this step).
+        # inf would be stored as Infinity in meta/blindfold.json, which is not JSON; a disc wider than the frame
+        # (e.g. 10) already hides nothing.
+        if not (isinstance(self.radius, (int, float)) and math.isfinite(self.radius) and self.radius > 0):
+            raise ValueError(f"--blindfold.radius={self.radius!r} must be a finite number > 0 (a fraction of the "
+                             "frame width), or left out for the game's default")
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         if self.center_key not in observation:

@@ -17,7 +17,11 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 from lerobot.envs.utils import FreezeAfterEpisodeEnd
 
+from lerobot_blindfold.blindfolds.config import HoleMaskConfig
+from lerobot_blindfold.peg import GAME
 from lerobot_blindfold.peg.shapes import BOARD_OUTLINES, SHAPES, TRAIN_SHAPES
+
+from .facts import SUCCESS_SCORE, GameFacts
 
 CAMERAS = ("wrist_1", "wrist_2")
 STATE_DIM = 19  # lerobot_blindfold.peg.env.STATE_DIM (not imported: that module pulls in MuJoCo)
@@ -69,6 +73,16 @@ class BlindfoldPegEnv(EnvConfig):
     """Peg insertion (Franka Panda, 10 shapes, two 128x128 wrist cameras, 6-DoF end-effector deltas at 10 Hz)."""
 
     recorder_source: ClassVar[str] = "lerobot_blindfold.record.peg_source:PegSource"  # what records it
+    # The expert's moves are the whole action box, so the only baseline is "random". The blindfolded expert
+    # works behind the hole mask: it must find the hole's yaw by feel.
+    facts: ClassVar[GameFacts] = GameFacts(
+        name=GAME, task="Insert the peg into the hole.", suites=("train_shapes", "unseen_shapes"),
+        score=SUCCESS_SCORE, blindfold=HoleMaskConfig(), baselines=("random",),
+        exploration="lerobot_blindfold.metrics:peg_rows",
+        exploration_labels=("yaw travelled / 2 pi", "yaw-histogram entropy (bits)"),
+        score_text="insertion success rate (%)", episodes_text="attempts per shape and seed",
+        exploration_text=" Coverage = yaw travelled / 2 pi; entropy of the yaw histogram (20 bins).",
+    )
 
     task: str | None = "PegInsertion-v0"
     fps: int = 10
@@ -115,6 +129,8 @@ class BlindfoldPegEnv(EnvConfig):
                     f"train_shapes and unseen_shapes overlap in {overlap}; an unseen suite must hold only "
                     f"shapes never trained on (e.g. unseen_shapes=rest)"
                 )
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps={self.max_steps} must be >= 1 (control steps per episode)")
         if self.board not in BOARD_OUTLINES:
             raise ValueError(f"board={self.board!r} is not valid; choose one of {list(BOARD_OUTLINES)}")
         if self.obs_type not in ("pixels_agent_pos", "agent_pos"):
@@ -130,6 +146,16 @@ class BlindfoldPegEnv(EnvConfig):
         if self.unseen_shapes.strip() == "rest":
             return tuple(s for s in SHAPES if s not in self.train_shape_list)
         return parse_shapes(self.unseen_shapes, "unseen_shapes")
+
+    def suite_tasks(self) -> dict[str, tuple[str, ...]]:
+        """Each suite's shapes in the order its episodes play them (the evaluation scores each shape)."""
+        train, unseen = self.facts.suites
+        return {train: self.train_shape_list, unseen: self.unseen_shape_list}
+
+    def suites_text(self) -> str:
+        """The suites as the report's title names them."""
+        return (f"peg insertion, train shapes {', '.join(self.train_shape_list)}; "
+                f"unseen shapes {', '.join(self.unseen_shape_list)}")
 
     @property
     def package_name(self) -> str:
@@ -172,7 +198,8 @@ class BlindfoldPegEnv(EnvConfig):
         return gym.vector.SyncVectorEnv(fns, autoreset_mode=mode)
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
-        suites = {"train_shapes": {0: self.make_suite(self.train_shape_list, n_envs, use_async_envs)}}
+        train, unseen = self.facts.suites
+        suites = {train: {0: self.make_suite(self.train_shape_list, n_envs, use_async_envs)}}
         if self.unseen_shape_list:
-            suites["unseen_shapes"] = {0: self.make_suite(self.unseen_shape_list, n_envs, use_async_envs)}
+            suites[unseen] = {0: self.make_suite(self.unseen_shape_list, n_envs, use_async_envs)}
         return suites

@@ -16,9 +16,21 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGE
 
 from lerobot_blindfold import lerobot_patches
+from lerobot_blindfold.blindfolds.config import LocalViewConfig
 from lerobot_blindfold.levels import LevelRange, check_disjoint
 from lerobot_blindfold.procgen.core import DISTRIBUTION_MODES
-from lerobot_blindfold.procgen.gym_env import ACTION_SETS, HeistVectorEnv, MazeVectorEnv, ProcgenVectorEnv
+from lerobot_blindfold.procgen.gym_env import (
+    ACTION_SETS,
+    REDUCED_ACTIONS,
+    HeistEnv,
+    HeistVectorEnv,
+    MazeEnv,
+    MazeVectorEnv,
+    ProcgenEnv,
+    ProcgenVectorEnv,
+)
+
+from .facts import RETURN_SCORE, GameFacts
 
 lerobot_patches.apply()  # keeps "--env.train_levels=10:20" a string on every CLI (see lerobot_patches)
 
@@ -32,6 +44,9 @@ def _features() -> dict[str, PolicyFeature]:
 
 def _features_map() -> dict[str, str]:
     return {"pixels": OBS_IMAGE, ACTION: ACTION}
+
+
+SUITES = ("train_levels", "unseen_levels")
 
 
 @dataclass
@@ -61,6 +76,8 @@ class _ProcgenEnvConfig(EnvConfig):
     features_map: dict[str, str] = field(default_factory=_features_map)
 
     vector_cls = ProcgenVectorEnv  # overridden per game
+    env_cls: ClassVar[type[ProcgenEnv]] = ProcgenEnv  # one env, for the recorder and the metrics' replay
+    facts: ClassVar[GameFacts]
 
     def __post_init__(self) -> None:
         if self.distribution_mode not in DISTRIBUTION_MODES:
@@ -92,6 +109,11 @@ class _ProcgenEnvConfig(EnvConfig):
             "action_set": self.action_set,
         }
 
+    def suites_text(self) -> str:
+        """The suites as the report's title names them."""
+        return (f"{self.facts.name} ({self.distribution_mode}), train levels {self.train_levels}, unseen levels "
+                f"{self.unseen_levels}")
+
     def make_suite(self, levels: LevelRange, n_envs: int) -> gym.vector.VectorEnv:
         """One batched env over ``levels`` whose reset seed picks the level (``seed_to_level="index"``).
 
@@ -110,9 +132,10 @@ class _ProcgenEnvConfig(EnvConfig):
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
         # The games are batched in one process already; worker processes would only add overhead.
+        train, unseen = self.facts.suites
         return {
-            "train_levels": {0: self.make_suite(self.train_range, n_envs)},
-            "unseen_levels": {0: self.make_suite(self.unseen_range, n_envs)},
+            train: {0: self.make_suite(self.train_range, n_envs)},
+            unseen: {0: self.make_suite(self.unseen_range, n_envs)},
         }
 
 
@@ -123,6 +146,10 @@ class BlindfoldMazeEnv(_ProcgenEnvConfig):
 
     task: str | None = "Maze-v0"
     vector_cls = MazeVectorEnv
+    env_cls = MazeEnv
+    # The authors' GUI shows the maze through a disc of 1/8 of the frame (LocalViewConfig's default for "maze").
+    facts = GameFacts(name="maze", task="Find the cheese in the maze.", suites=SUITES, score=RETURN_SCORE,
+                      blindfold=LocalViewConfig(), moves=REDUCED_ACTIONS["maze"])
 
 
 @EnvConfig.register_subclass("blindfold_heist")
@@ -132,3 +159,6 @@ class BlindfoldHeistEnv(_ProcgenEnvConfig):
 
     task: str | None = "Heist-v0"
     vector_cls = HeistVectorEnv
+    env_cls = HeistEnv
+    facts = GameFacts(name="heist", task="Collect the keys in order, open the locks, take the gem.", suites=SUITES,
+                      score=RETURN_SCORE, blindfold=LocalViewConfig(), moves=REDUCED_ACTIONS["heist"])

@@ -3,67 +3,42 @@
 
 An experiment compares *arms*: demonstration datasets recorded by one expert under one blindfold, each
 cloned by ``blindfolded_bc`` with identical training settings on several seeds, and evaluated on training
-and unseen levels. Arms are written as strings:
+and unseen levels. An arm is an ``ArmConfig`` (``arms.py``), any expert behind any registered blindfold (a
+user's too):
+
+    --arms='[informed, {name: cone35, expert: informed, blindfold: {type: cone, half_angle_deg: 35}}]'
+
+and the usual ones have short forms, read against the game's own blindfold (its env config's ``facts``):
 
 - ``informed``: the informed expert, no blindfold (the paper's pi_BC);
-- ``blindfolded``: the blindfolded expert behind the local-view blindfold (pi_BF-BC);
-- ``blindfolded@0.1``: the same with the disc radius 0.1 of the frame width;
+- ``blindfolded``: the blindfolded expert behind the game's blindfold (maze, heist: the local view; peg: the
+  hole mask, so it must find the hole's yaw by feel) (pi_BF-BC);
+- ``blindfolded@0.1``: the same with the blindfold's ``radius`` set to 0.1 (the local view's disc, a fraction of
+  the frame width);
+- ``noise@P``: the same with the blindfold's ``max_noise`` set to P (peg's noise study: the hole mask plus
+  per-pixel noise U[0, P]; our scripted operator locates the hole from the painted disc, so it needs the mask
+  under the noise; the paper's P = 0 row, an unmasked operator, is the ``informed`` arm);
 - ``informed-ext``: the informed expert with as many demonstrations as give the blindfolded arm's total steps
   (the paper's pi_BC-ext).
 
-For ``game=peg`` the blindfolded expert works behind the hole mask (it must find the hole's yaw by feel), and
-``noise@P`` is the noise study's arm: the blindfolded expert behind the hole mask plus per-pixel noise U[0, P].
-Our scripted operator locates the hole from the painted disc, so it needs the mask under the noise; the
-paper's P = 0 row (an unmasked operator) is the ``informed`` arm.
+A short form stays a string in ``config.json``, so an experiment folder written before arms were configs resumes.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
+from lerobot_blindfold.envs.facts import GameFacts, env_class
+from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+from lerobot_blindfold.experiments.arms import ArmConfig, parse_arm
 from lerobot_blindfold.experiments.launch import LAUNCHERS, RayConfig
-from lerobot_blindfold.levels import LevelRange, check_disjoint
+from lerobot_blindfold.experts.config import ExpertConfig
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
-
-
-@dataclass(frozen=True)
-class Arm:
-    """One demonstration condition."""
-
-    name: str
-    expert: str  # "informed" | "blindfolded"
-    radius: float | None = None  # local-view radius (fraction of the width); None: the game's default
-    extended: bool = False  # informed-ext: match the blindfolded arm's total steps
-    noise: int | None = None  # peg: the noise blindfold's P on top of the hole mask
-
-    @classmethod
-    def parse(cls, text: str) -> Arm:
-        if text == "informed":
-            return cls(text, "informed")
-        if text == "informed-ext":
-            return cls(text, "informed", extended=True)
-        if text == "blindfolded":
-            return cls(text, "blindfolded")
-        if text.startswith("blindfolded@"):
-            try:
-                radius = float(text.split("@", 1)[1])
-            except ValueError:
-                radius = -1.0
-            if not (math.isfinite(radius) and radius > 0):  # nan and inf pass `radius <= 0`
-                raise ValueError(f"arm {text!r}: the radius after '@' must be a finite positive number "
-                                 "(e.g. blindfolded@0.1)")
-            return cls(text, "blindfolded", radius=radius)
-        if text.startswith("noise@"):
-            p = text.split("@", 1)[1]
-            if not p.isdigit() or not 0 <= int(p) <= 255:
-                raise ValueError(f"arm {text!r}: the noise after '@' must be an integer in 0..255 (e.g. noise@100)")
-            return cls(text, "blindfolded", noise=int(p))
-        raise ValueError(
-            f"unknown arm {text!r}; valid: informed, informed-ext, blindfolded, blindfolded@<radius>, noise@<P>"
-        )
 
 
 @dataclass
@@ -72,8 +47,8 @@ class ExperimentConfig:
     """Named settings to start from (see PRESETS); any other flag overrides them."""
     output_dir: str | None = None
     """Where everything goes (default outputs/experiments/<preset>); re-running resumes from it."""
-    game: str = "maze"
-    """'maze', 'heist' or 'peg'."""
+    game: str = BlindfoldMazeEnv.facts.name
+    """The game: the ``facts.name`` of a registered env config ('maze', 'heist', 'peg', or a user's)."""
     distribution_mode: str = "easy"
     """Procgen difficulty."""
     train_levels: str = "0:100"
@@ -88,8 +63,9 @@ class ExperimentConfig:
     """Peg: side of the wrist images (px), recorded and evaluated."""
     peg_max_steps: int = 300
     """Peg: episode step limit (10 Hz control steps), recording and evaluation (SERL's peg task: 100)."""
-    arms: list[str] = field(default_factory=lambda: ["informed", "blindfolded"])
-    """Demonstration conditions to compare (see the module docstring)."""
+    arms: list[ArmConfig | str] = field(default_factory=lambda: ["informed", "blindfolded"])
+    """Demonstration conditions to compare: short forms or ``{name: ..., expert: ..., blindfold: {type: ...}}``
+    mappings (see the module docstring)."""
     episodes_per_level: int = 4
     """Demonstrations per training level and arm (the paper: 20); for peg, per training shape (the paper: 400)."""
     video: bool = False
@@ -114,7 +90,7 @@ class ExperimentConfig:
     the end."""
     baselines: list[str] | None = None
     """Untrained arms evaluated on the same suites, levels and episodes: "random" (uniform over the env's actions)
-    and "random-moves" (uniform over the expert's moves); None: both for maze/heist, "random" for peg."""
+    and "random-moves" (uniform over the expert's moves); None: every one that fits the game (its facts)."""
     eval_loop: str = "compact"
     """"compact" (LeRobot's episodes, without policy compute on finished envs) or "lerobot" (its eval_policy_all)."""
     batch_size: int = 16
@@ -145,25 +121,22 @@ class ExperimentConfig:
     """--launcher=ray settings (address, resources per job, retries)."""
 
     def __post_init__(self) -> None:
-        if self.game not in GAMES:
-            raise ValueError(f"game={self.game!r} is not valid; choose one of {list(GAMES)}")
-        if self.game == "peg":
-            from lerobot_blindfold.envs.peg_config import BlindfoldPegEnv
-
-            BlindfoldPegEnv(train_shapes=self.train_shapes, unseen_shapes=self.unseen_shapes)  # checks both lists
-        else:
-            check_disjoint(LevelRange.parse(self.train_levels), LevelRange.parse(self.unseen_levels))
-        self.arm_specs = [Arm.parse(a) for a in self.arms]
+        self.env_config = make_env_config({k: getattr(self, k) for k in ("game", *ENV_SETTINGS)})  # its own checks
+        facts = self.facts
+        self.arm_specs = [parse_arm(a, facts) if isinstance(a, str) else a for a in self.arms]
+        experts = ExpertConfig.get_known_choices()
         for arm in self.arm_specs:
-            if arm.noise is not None and self.game != "peg":
-                raise ValueError(f"arm {arm.name!r} is for game=peg; for {self.game} use blindfolded@<radius>")
-            if arm.radius is not None and self.game == "peg":
-                raise ValueError(f"arm {arm.name!r} is for maze/heist; for peg use blindfolded or noise@<P>")
+            if arm.expert not in experts:
+                raise ValueError(f"arm {arm.name!r}: expert {arm.expert!r} is not valid; choose one of {sorted(experts)}")
+            try:
+                arm.blindfold_for(facts).steps(facts.name)  # a blindfold that does not fit the game: refused now
+            except ValueError as err:
+                raise ValueError(f"arm {arm.name!r}: {err}") from None
         if len({a.name for a in self.arm_specs}) != len(self.arm_specs):
             raise ValueError(f"arms {self.arms} repeat a name")
         if any(a.extended for a in self.arm_specs) and not any(a.name == "blindfolded" for a in self.arm_specs):
             raise ValueError("arm 'informed-ext' matches the 'blindfolded' arm's steps; add 'blindfolded' to --arms")
-        for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "eval_episodes", "peg_max_steps"):
+        for name in ("episodes_per_level", "steps", "eval_points", "batch_size", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
         if self.stop_patience is not None and self.stop_patience < 1:
@@ -171,13 +144,12 @@ class ExperimentConfig:
         if self.epochs is not None and not self.epochs > 0:
             raise ValueError(f"epochs={self.epochs} must be > 0 (or unset, to train for `steps`)")
         if self.baselines is None:
-            self.baselines = ["random"] if self.game == "peg" else list(BASELINES)
+            self.baselines = list(facts.baselines)
         for name in self.baselines:
             if name not in BASELINES:
                 raise ValueError(f"baseline {name!r} is not valid; choose from {list(BASELINES)}")
-        if self.game == "peg" and "random-moves" in self.baselines:
-            raise ValueError("baseline 'random-moves' is for maze/heist; peg's expert moves are the whole action "
-                             "box, which is 'random'")
+            if name not in facts.baselines:
+                raise ValueError(f"baseline {name!r} does not fit {self.game}; choose from {list(facts.baselines)}")
         if self.eval_loop not in EVAL_LOOPS:
             raise ValueError(f"eval_loop={self.eval_loop!r} is not valid; choose one of {list(EVAL_LOOPS)}")
         if self.parallel < 1:
@@ -196,9 +168,28 @@ class ExperimentConfig:
             raise ValueError("seeds must list at least one training seed")
 
     @property
+    def facts(self) -> GameFacts:
+        """What the experiment knows about its game: its env config's ``facts``."""
+        return self.env_config.facts
+
+    @property
     def suites(self) -> tuple[str, str]:
         """The evaluation suites' names: training and unseen levels (maze, heist) or shapes (peg)."""
-        return ("train_shapes", "unseen_shapes") if self.game == "peg" else ("train_levels", "unseen_levels")
+        return self.facts.suites
+
+
+# The experiment's env settings (its field -> the env config's field); each goes to a game whose env config has
+# that field. The env config's own __post_init__ checks them.
+ENV_SETTINGS = {"distribution_mode": "distribution_mode", "train_levels": "train_levels",
+                "unseen_levels": "unseen_levels", "train_shapes": "train_shapes", "unseen_shapes": "unseen_shapes",
+                "image_size": "image_size", "peg_max_steps": "max_steps"}
+
+
+def make_env_config(settings: Mapping[str, Any]) -> Any:
+    """The LeRobot env config an experiment's settings (an ``ExperimentConfig``, draccus-encoded) stand for."""
+    cls = env_class(settings["game"])
+    names = {f.name for f in fields(cls)}
+    return cls(**{theirs: settings[ours] for ours, theirs in ENV_SETTINGS.items() if theirs in names})
 
 
 def epochs_to_steps(epochs: float, samples: int, batch_size: int) -> int:
@@ -220,7 +211,6 @@ def samples_per_epoch(dataset: Path, policy: BlindfoldedBCConfig) -> int:
     return int(chunks_per_episode(lengths, policy.history).sum())
 
 
-GAMES = ("maze", "heist", "peg")
 BASELINES = ("random", "random-moves")
 EVAL_LOOPS = ("compact", "lerobot")
 TRAIN_LAUNCHERS = ("lerobot", "accelerate")

@@ -22,18 +22,18 @@ from lerobot_blindfold.experiments.config import BASELINES, EVAL_LOOPS as LOOPS
 
 
 def suite_shapes(env_cfg: Any) -> dict[str, tuple[str, ...]]:
-    """Peg suites' shapes in the order their episodes play them (empty for the games, whose suites are levels)."""
-    if getattr(env_cfg, "type", None) != "blindfold_peg":
-        return {}
-    return {"train_shapes": env_cfg.train_shape_list, "unseen_shapes": env_cfg.unseen_shape_list}
+    """Each suite's named tasks (peg's shapes) in the order its episodes play them, from the env config's
+    ``suite_tasks()``; empty for an env whose suites are levels (no such method)."""
+    suite_tasks = getattr(env_cfg, "suite_tasks", None)
+    return suite_tasks() if suite_tasks is not None else {}
 
 
 def _episodes(env_cfg: Any, n_episodes: int) -> dict[str, int]:
-    """Episodes per suite: ``n_episodes`` for the games; for peg ``n_episodes`` per shape of the suite."""
+    """Episodes per suite: ``n_episodes`` for levels; ``n_episodes`` per task for suites of named tasks."""
     shapes = suite_shapes(env_cfg)
     if shapes:
         return {suite: n_episodes * len(names) for suite, names in shapes.items()}
-    return {"train_levels": n_episodes, "unseen_levels": n_episodes}
+    return {suite: n_episodes for suite in env_cfg.facts.suites}
 
 
 def _suite_result(env_cfg: Any, suite: str, sum_rewards: list[float], successes: list[bool], seed: int) -> dict:
@@ -147,12 +147,13 @@ class RandomPolicy:
         if self.box is None:
             n = int(action_space.n)
             self.choices = np.arange(n)
-            if kind == "random-moves":  # the expert's moves, in the env's action indices
-                from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS
-
-                game = env_cfg.type.removeprefix("blindfold_")
-                moves = REDUCED_ACTIONS[game]
-                self.choices = np.arange(len(moves)) if env_cfg.action_set == "reduced" else np.asarray(moves)
+            if kind == "random-moves":  # the expert's moves (its facts), in the env's action indices
+                moves = env_cfg.facts.moves
+                if moves is None:
+                    raise ValueError(f"baseline 'random-moves' needs the expert's moves; {env_cfg.type}'s facts "
+                                     "have none")
+                reduced = getattr(env_cfg, "action_set", None) == "reduced"
+                self.choices = np.arange(len(moves)) if reduced else np.asarray(moves)
 
     def reset(self) -> None:
         pass
@@ -190,6 +191,7 @@ def main(argv: list[str] | None = None) -> None:
     """Checkpoints (or baselines) in one single-threaded process: ``CKPT OUT [CKPT OUT ...]``, where a CKPT of
     ``baseline:KIND:RNG_SEED`` is a random baseline. Each result is written atomically as it is done."""
     import argparse
+    import importlib
     import json
 
     from lerobot.envs.configs import EnvConfig
@@ -200,6 +202,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("pairs", nargs="+", help="CHECKPOINT OUT pairs (CHECKPOINT may be baseline:KIND:RNG_SEED)")
     ap.add_argument("--env-json", required=True,
                     help='the env config as JSON, e.g. \'{"type": "blindfold_maze", "train_levels": "0:100"}\'')
+    ap.add_argument("--env-module", default=None,
+                    help="a module to import first: the one that registers the env config's type (a user's game)")
     ap.add_argument("--episodes", type=int, default=50, help="per suite (peg: per shape)")
     ap.add_argument("--batch-size", type=int, default=50)
     ap.add_argument("--seed", type=int, default=1000)
@@ -210,6 +214,8 @@ def main(argv: list[str] | None = None) -> None:
     if len(args.pairs) % 2:
         raise SystemExit(f"error: expected CHECKPOINT OUT pairs, got {len(args.pairs)} paths")
     torch.set_num_threads(args.threads)
+    if args.env_module:
+        importlib.import_module(args.env_module)
     fields = json.loads(args.env_json)
     env_type = fields.pop("type", None)
     choices = sorted(EnvConfig.get_known_choices())

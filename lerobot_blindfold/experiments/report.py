@@ -11,7 +11,7 @@ from typing import Any
 import draccus
 import numpy as np
 
-from lerobot_blindfold.experiments.config import ExperimentConfig, samples_per_epoch
+from lerobot_blindfold.experiments.config import ExperimentConfig, make_env_config, samples_per_epoch
 from lerobot_blindfold.experiments.results import (
     ArmResult,
     BaselineResult,
@@ -22,11 +22,6 @@ from lerobot_blindfold.experiments.results import (
     TrainingCurve,
 )
 from lerobot_blindfold.metrics import dataset_metrics
-
-def score_kind(game: str) -> ScoreKind:
-    """What a suite's score is (``results.ScoreKind``)."""
-    return ScoreKind.of(game)
-
 
 def _mean_per_shape(results: list[dict[str, Any]]) -> dict[str, float]:
     shapes = results[0]["per_shape"] if results else {}
@@ -66,7 +61,7 @@ def write_report(
     steps: dict[str, int] | None = None,
 ) -> Results:
     """``results.json``, ``results.md`` and the plots of a finished experiment; prints the table."""
-    suites, kind = cfg.suites, score_kind(cfg.game)
+    suites, kind = cfg.suites, cfg.facts.score
     train_suite, unseen = suites
     arms = {arm.name: _arm_result(cfg, arm, out, roots[arm.name], evals.get(arm.name, {}), kind, steps)
             for arm in cfg.arm_specs}
@@ -135,8 +130,9 @@ def _arm_result(cfg: ExperimentConfig, arm: Any, out: Path, root: Path, runs: di
         last={suite: _mean_std(last[suite]) for suite in suites},
         final_episode_successes={suite: [x for sd in seeds for x in chosen[sd][suite]["successes"]]
                                  for suite in suites},
+        # Suites of named tasks (peg's shapes) report each task; suites of levels do not.
         final_per_shape={suite: _mean_per_shape([chosen[sd][suite] for sd in seeds]) for suite in suites}
-        if cfg.game == "peg" else {},
+        if "per_shape" in chosen[seeds[0]][train_suite] else {},
         curves=curves,
         training=training_curves(out / "runs" / root.name, seeds),
         frames=frames,
@@ -204,20 +200,11 @@ def plot_training(results: Results, path: Path) -> None:
 
 def markdown(results: Results) -> str:
     cfg, (train, unseen), kind = results.config, results.suites, results.score
-    if cfg["game"] == "peg":
-        from lerobot_blindfold.envs.peg_config import BlindfoldPegEnv
-
-        env = BlindfoldPegEnv(train_shapes=cfg["train_shapes"], unseen_shapes=cfg["unseen_shapes"])
-        title = (f"## {results.preset}: peg insertion, train shapes {', '.join(env.train_shape_list)}; "
-                 f"unseen shapes {', '.join(env.unseen_shape_list)}")
-        what = (f"Score = insertion success rate (%) {_training(cfg)}, mean ± std over "
-                f"{len(cfg['seeds'])} seeds, {cfg['eval_episodes']} attempts per shape and seed. Coverage = yaw "
-                f"travelled / 2 pi; entropy of the yaw histogram (20 bins).")
-    else:
-        title = (f"## {results.preset}: {cfg['game']} ({cfg['distribution_mode']}), train levels "
-                 f"{cfg['train_levels']}, unseen levels {cfg['unseen_levels']}")
-        what = (f"Score = mean episode return (10 x success rate) {_training(cfg)}, mean ± std "
-                f"over {len(cfg['seeds'])} seeds, {cfg['eval_episodes']} episodes per suite and seed.")
+    env = make_env_config(cfg)
+    facts = env.facts
+    title = f"## {results.preset}: {env.suites_text()}"
+    what = (f"Score = {facts.score_text} {_training(cfg)}, mean ± std over {len(cfg['seeds'])} seeds, "
+            f"{cfg['eval_episodes']} {facts.episodes_text}.{facts.exploration_text}")
     lines = [
         title, "", what, "",
         "| arm | demos | expert success | demo steps | coverage | entropy (bits) | train score | unseen score |",
@@ -315,10 +302,8 @@ def plot_exploration(results: Results, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     names = list(results.arms)
-    peg = results.config["game"] == "peg"
-    keys = [("steps", "steps per demonstration"),
-            ("coverage", "yaw travelled / 2 pi" if peg else "map coverage"),
-            ("entropy", "yaw-histogram entropy (bits)" if peg else "visitation entropy (bits)")]
+    coverage, entropy = make_env_config(results.config).facts.exploration_labels
+    keys = [("steps", "steps per demonstration"), ("coverage", coverage), ("entropy", entropy)]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     for ax, (key, title) in zip(axes, keys, strict=True):
         mean = [results.arms[n].exploration[key][0] for n in names]

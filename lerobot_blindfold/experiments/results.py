@@ -9,29 +9,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-MeanStd = tuple[float, float]
+from lerobot_blindfold.envs.facts import ScoreKind
 
+__all__ = ["ArmResult", "BaselineResult", "Comparison", "Curve", "MeanStd", "Results", "ScoreKind", "TrainingCurve"]
 
-@dataclass(frozen=True)
-class ScoreKind:
-    """What a suite's score is: Procgen's mean return for the games (10 per success), success in % for peg."""
-
-    key: str  # the evaluation's field the score is read from ("score" or "success")
-    factor: float  # score = factor x that field
-    per_success: float  # what one success is worth
-    max: float
-    label: str
-    unit: str
-
-    @classmethod
-    def of(cls, game: str) -> ScoreKind:
-        if game == "peg":
-            return cls("success", 100.0, 100.0, 100.0, "success rate (%)", "percentage points")
-        return cls("score", 1.0, 10.0, 10.0, "score (10 x success rate)", "points")
-
-    def read(self, suite_result: dict[str, Any]) -> float:
-        """The score of one suite's evaluation."""
-        return self.factor * float(suite_result[self.key])
+MeanStd = tuple[float, float]  # a score's (mean, std) over seeds; ScoreKind (what a score is) is a game fact
 
 
 @dataclass

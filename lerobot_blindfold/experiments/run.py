@@ -27,13 +27,19 @@ from typing import Any
 
 import draccus
 
-from lerobot_blindfold.blindfolds.config import BlindfoldConfig, HoleMaskConfig, LocalViewConfig, NoBlindfoldConfig
-from lerobot_blindfold.envs.configs import BlindfoldHeistEnv, BlindfoldMazeEnv, BlindfoldPegEnv
-from lerobot_blindfold.experiments.config import PRESETS, Arm, ExperimentConfig, epochs_to_steps, samples_per_epoch
+from lerobot_blindfold.blindfolds.config import BlindfoldConfig
+from lerobot_blindfold.envs.facts import ScoreKind
+from lerobot_blindfold.experiments.config import (
+    PRESETS,
+    ArmConfig,
+    ExperimentConfig,
+    epochs_to_steps,
+    parse_arm,
+    samples_per_epoch,
+)
 from lerobot_blindfold.experiments.launch import Job, child_preexec, run_jobs
 from lerobot_blindfold.experiments.resume import AccumulatedTimings, check_resume, earlier_timings
-from lerobot_blindfold.experiments.results import ScoreKind
-from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
+from lerobot_blindfold.experts.config import ExpertConfig
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
 from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock, os_error_line
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
@@ -61,8 +67,11 @@ def parse_args(argv: list[str]) -> ExperimentConfig:
     try:
         return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *BASE_FLAGS, *flags, *argv])
     except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
-        if isinstance(err.__cause__, ValueError):
-            raise SystemExit(f"error: {err.__cause__}") from None
+        cause = err.__cause__
+        while cause is not None and not isinstance(cause, ValueError):
+            cause = cause.__cause__
+        if cause is not None:
+            raise SystemExit(f"error: {cause}") from None
         raise
 
 
@@ -76,24 +85,20 @@ class Experiment:
         self.timings: dict[str, float] = {}
 
     # -- 1. demonstrations --------------------------------------------------------------------------
-    def env_config(self) -> BlindfoldMazeEnv | BlindfoldHeistEnv | BlindfoldPegEnv:
+    def env_config(self) -> Any:
         return env_config(self.cfg)
 
-    def dataset_dir(self, arm: Arm) -> Path:
+    def dataset_dir(self, arm: ArmConfig) -> Path:
         return self.out / "data" / arm.name.replace("@", "_n" if arm.noise is not None else "_r")
 
-    def blindfold(self, arm: Arm) -> BlindfoldConfig:
-        """What the arm's expert is shown: nothing hidden (informed), the local view or the hole mask (+ noise)."""
-        if arm.expert == "informed":
-            return NoBlindfoldConfig()
-        if self.cfg.game == "peg":
-            return HoleMaskConfig(max_noise=arm.noise or 0)
-        return LocalViewConfig(radius=arm.radius)
+    def blindfold(self, arm: ArmConfig) -> BlindfoldConfig:
+        """What the arm's expert is shown: its blindfold, or by default nothing (informed) or the game's own."""
+        return arm.blindfold_for(self.cfg.facts)
 
-    def record(self, arm: Arm, episodes_per_level: int) -> Path:
+    def record(self, arm: ArmConfig, episodes_per_level: int) -> Path:
         root = self.dataset_dir(arm)
         blindfold = self.blindfold(arm)
-        expert = BlindfoldedExpertConfig() if arm.expert == "blindfolded" else InformedExpertConfig()
+        expert = ExpertConfig.get_choice_class(arm.expert)()
         cfg = RecordConfig(
             env=self.env_config(), expert=expert, blindfold=blindfold,
             dataset=RecordDatasetConfig(repo_id=f"local/{root.name}", root=str(root),
@@ -110,7 +115,7 @@ class Experiment:
         return max(1, math.ceil(self.cfg.episodes_per_level * blind / max(1, inf)))
 
     # -- 2. training --------------------------------------------------------------------------------
-    def run_dir(self, arm: Arm, seed: int) -> Path:
+    def run_dir(self, arm: ArmConfig, seed: int) -> Path:
         return self.out / "runs" / self.dataset_dir(arm).name / f"seed{seed}"
 
     def steps(self, dataset: Path) -> int:
@@ -125,7 +130,7 @@ class Experiment:
         add a checkpoint one interval short of the end, evaluated beside the final one for nothing)."""
         return max(1, math.ceil(steps / self.cfg.eval_points))
 
-    def train(self, arm: Arm, seed: int, dataset: Path, until: int | None = None) -> Path:
+    def train(self, arm: ArmConfig, seed: int, dataset: Path, until: int | None = None) -> Path:
         """Train one run to step `until` (default: all its steps), continuing from its last checkpoint."""
         run = self.run_dir(arm, seed)
         final = run / "checkpoints" / "last" / "pretrained_model"
@@ -191,6 +196,7 @@ class Experiment:
                 sys.executable, "-m", "lerobot_blindfold.experiments.evaluate",
                 *[str(x) for pair in todo for x in pair],
                 f"--env-json={json.dumps(env_fields(self.env_config()))}",
+                f"--env-module={type(self.env_config()).__module__}",  # registers a user's env config there too
                 f"--episodes={c.eval_episodes}", f"--batch-size={c.eval_batch_size}", f"--seed={c.eval_seed}",
                 f"--device={c.policy.device}", f"--loop={c.eval_loop}",
             ]
@@ -202,7 +208,7 @@ class Experiment:
                 raise RuntimeError(f"evaluation of {todo[0][0]} ... failed; see {log_path}")
         return [json.loads(cache.read_text()) for _, cache in items]
 
-    def job(self, arm: Arm, seed: int, dataset: Path) -> dict[int, Any]:
+    def job(self, arm: ArmConfig, seed: int, dataset: Path) -> dict[int, Any]:
         """Train one (arm, seed) and evaluate each of its checkpoints: one worker's share of the experiment."""
         run = self.run_dir(arm, seed)
         if self.cfg.stop_patience is not None:
@@ -211,14 +217,14 @@ class Experiment:
             self.train(arm, seed, dataset)
         return self.evaluate_run(arm, seed, run)
 
-    def evaluate_run(self, arm: Arm, seed: int, run: Path) -> dict[int, Any]:
+    def evaluate_run(self, arm: ArmConfig, seed: int, run: Path) -> dict[int, Any]:
         """Scores of every saved checkpoint of a run (cached per checkpoint)."""
         ckpts = sorted(self.checkpoints(run).items())
         evals = self.out / "evals" / self.dataset_dir(arm).name / f"seed{seed}"
         results = self.evaluate([(str(ckpt), evals / f"{step:08d}.json") for step, ckpt in ckpts])
         return {step: r for (step, _), r in zip(ckpts, results, strict=True)}
 
-    def train_until_plateau(self, arm: Arm, seed: int, dataset: Path) -> None:
+    def train_until_plateau(self, arm: ArmConfig, seed: int, dataset: Path) -> None:
         """Train one checkpoint interval at a time, evaluating each checkpoint, until the run's training-suite
         score has plateaued (`plateaued`) or its steps are done. The stop is written to the run's folder
         (`early_stop.json`), so a rerun keeps it; only the training suite decides."""
@@ -230,7 +236,7 @@ class Experiment:
             if stop_file.exists():
                 return
             self.train(arm, seed, dataset, until=point)
-            why = plateaued(self.evaluate_run(arm, seed, run), self.cfg.suites[0], ScoreKind.of(self.cfg.game),
+            why = plateaued(self.evaluate_run(arm, seed, run), self.cfg.suites[0], self.cfg.facts.score,
                             self.cfg.stop_patience or 1)
             if why and point < total:
                 stop_file.write_text(json.dumps({"step": point, "of": total, "why": why}))
@@ -319,8 +325,8 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _arm(cfg: ExperimentConfig, name: str) -> Arm:
-    return next((a for a in cfg.arm_specs if a.name == name), None) or Arm.parse(name)
+def _arm(cfg: ExperimentConfig, name: str) -> ArmConfig:
+    return next((a for a in cfg.arm_specs if a.name == name), None) or parse_arm(name, cfg.facts)
 
 
 def plateaued(per_step: dict[int, Any], train_suite: str, kind: ScoreKind, patience: int) -> str | None:
@@ -357,14 +363,9 @@ def baseline_job(cfg: ExperimentConfig, kind: str) -> dict[int, Any]:
     return Experiment(cfg).baseline_job(kind)
 
 
-def env_config(cfg: ExperimentConfig) -> BlindfoldMazeEnv | BlindfoldHeistEnv | BlindfoldPegEnv:
+def env_config(cfg: ExperimentConfig) -> Any:
     """The LeRobot env config the experiment records on and evaluates with."""
-    if cfg.game == "peg":
-        return BlindfoldPegEnv(train_shapes=cfg.train_shapes, unseen_shapes=cfg.unseen_shapes,
-                               image_size=cfg.image_size, max_steps=cfg.peg_max_steps)
-    cls = BlindfoldMazeEnv if cfg.game == "maze" else BlindfoldHeistEnv
-    return cls(train_levels=cfg.train_levels, unseen_levels=cfg.unseen_levels,
-               distribution_mode=cfg.distribution_mode)
+    return cfg.env_config
 
 
 def env_fields(env: Any) -> dict[str, Any]:

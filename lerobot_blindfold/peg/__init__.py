@@ -7,3 +7,6 @@ submodules, renders headless; ``lerobot_blindfold.peg.env`` holds the gymnasium 
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+GAME = "peg"
+"""The name experts, blindfolds and the env config know this simulator by (``BlindfoldPegEnv.facts.name``)."""

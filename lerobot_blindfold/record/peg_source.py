@@ -17,14 +17,13 @@ from lerobot_blindfold.peg.scene import WRIST_CAMERAS
 from .sources import EpisodeSpec, Plan
 
 
-
 class PegSource:
     """Peg insertion for the recorder: frames hold both wrist images, the 19-D state and the 6-D action."""
 
-    game = "peg"
-
     def __init__(self, env_cfg: Any) -> None:
         self.cfg = env_cfg
+        self.game = env_cfg.facts.name
+        self.task_text = env_cfg.facts.task
         self.fps = int(env_cfg.fps)
         self.shapes = tuple(env_cfg.train_shape_list)
         self.tasks = self.shapes

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS, HeistEnv, MazeEnv, ProcgenEnv
+from lerobot_blindfold.procgen.gym_env import ProcgenEnv
 
 from .sources import EpisodeSpec, Plan
 
@@ -18,13 +18,14 @@ class ProcgenSource:
 
     def __init__(self, env_cfg: Any) -> None:
         self.cfg = env_cfg
-        self.game = "maze" if env_cfg.type == "blindfold_maze" else "heist"
+        self.game = env_cfg.facts.name
+        self.task_text = env_cfg.facts.task
         self.fps = env_cfg.fps
         self.levels = env_cfg.train_range
         self.tasks = range(self.levels.start, self.levels.stop)  # lazy: a range of a billion levels costs nothing
         self.tasks_flag = f"--env.train_levels={self.levels}"
         if env_cfg.action_set == "reduced":
-            moves = REDUCED_ACTIONS[self.game]
+            moves = env_cfg.facts.moves
             self._to_env = {m: i for i, m in enumerate(moves)}
         else:
             self._to_env = None
@@ -46,8 +47,7 @@ class ProcgenSource:
         return Plan(self.tasks, repeats, base_seed)
 
     def make_env(self) -> ProcgenEnv:
-        cls = MazeEnv if self.game == "maze" else HeistEnv
-        return cls(render_mode="rgb_array", **self.cfg.gym_kwargs)
+        return self.cfg.env_cls(render_mode="rgb_array", **self.cfg.gym_kwargs)
 
     def reset(self, env: ProcgenEnv, spec: EpisodeSpec) -> dict[str, np.ndarray]:
         obs, _ = env.reset(options={"level_seed": int(spec.task)})

@@ -55,13 +55,6 @@ MAX_EPISODES = 1_000_000
 """The most episodes one dataset may plan. Each episode is a row of meta/blindfold.json, which every flush
 rewrites whole (a million rows: ~170 MB per flush), and a million maze episodes are already ~100 M frames."""
 
-TASKS = {
-    "maze": "Find the cheese in the maze.",
-    "heist": "Collect the keys in order, open the locks, take the gem.",
-    "peg": "Insert the peg into the hole.",
-}
-
-
 @dataclass
 class RecordDatasetConfig:
     repo_id: str = "local/blindfold_demos"
@@ -254,7 +247,7 @@ class Recorder:
         if not loaded:
             return
         take_snapshot(self.root)
-        task = TASKS[self.game]
+        task = self.source.task_text
         if self.cfg.dataset.video or self.cfg.dataset.writer == "lerobot":
             indices = self._append_with_lerobot([arrays for arrays, _ in loaded], task)
         else:

@@ -72,6 +72,9 @@ class Source(Protocol):
     """One env family as the recorder sees it (``procgen_source.py``, ``peg_source.py``)."""
 
     game: str
+    """The game's name, what the experts and blindfolds are built for (its env config's ``facts.name``)."""
+    task_text: str
+    """The task text of every frame the recorder writes (LeRobot's ``task``)."""
     fps: int
     tasks: Sequence[int | str]
     """What each episode plays (level seeds, shape names), lazy for a range of levels."""
@@ -107,7 +110,10 @@ def make_source(env_cfg: Any) -> Source:
     """The source an env config declares (``recorder_source``, "module:Class"): record/ names no game."""
     target = getattr(type(env_cfg), "recorder_source", None)
     if not target:
-        raise ValueError(f"--env.type={getattr(env_cfg, 'type', env_cfg)!r} cannot be recorded; choose "
-                         "blindfold_maze, blindfold_heist or blindfold_peg")
+        from lerobot.envs.configs import EnvConfig
+
+        recordable = sorted(n for n, c in EnvConfig.get_known_choices().items() if getattr(c, "recorder_source", None))
+        raise ValueError(f"--env.type={getattr(env_cfg, 'type', env_cfg)!r} cannot be recorded; choose one of "
+                         f"{recordable}")
     module, name = target.split(":")
     return getattr(importlib.import_module(module), name)(env_cfg)

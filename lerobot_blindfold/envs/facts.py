@@ -1,0 +1,96 @@
+"""What the experiment, its report and the recorder need to know about a game, in one record per env config.
+
+Every env config the experiment can run declares ``facts: ClassVar[GameFacts]`` (``procgen_configs.py``,
+``peg_config.py``); the layers above read these instead of naming games. A new game states its facts in its own
+env config, beside its suites and its recorder source, and nothing above it changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class ScoreKind:
+    """What a suite's score is: Procgen's mean return for the games (10 per success), success in % for peg."""
+
+    key: str  # the evaluation's field the score is read from ("score" or "success")
+    factor: float  # score = factor x that field
+    per_success: float  # what one success is worth
+    max: float
+    label: str
+    unit: str
+
+    def read(self, suite_result: dict[str, Any]) -> float:
+        """The score of one suite's evaluation."""
+        return self.factor * float(suite_result[self.key])
+
+
+RETURN_SCORE = ScoreKind("score", 1.0, 10.0, 10.0, "score (10 x success rate)", "points")
+"""The mean episode return of a game whose success pays 10 (Procgen's maze and heist)."""
+SUCCESS_SCORE = ScoreKind("success", 100.0, 100.0, 100.0, "success rate (%)", "percentage points")
+"""The success rate in percent (peg insertion)."""
+
+
+@dataclass(frozen=True)
+class GameFacts:
+    """One game as the experiment, its report and the recorder see it."""
+
+    name: str
+    """The game's name, what experts and blindfolds are built for (``ExpertConfig.build(name)``)."""
+    task: str
+    """The task text of every recorded frame (LeRobot's ``task``)."""
+    suites: tuple[str, str]
+    """The names of ``create_envs``' suites: (training, unseen)."""
+    score: ScoreKind
+    """How a suite's evaluation becomes its score."""
+    blindfold: Any
+    """The ``BlindfoldConfig`` the blindfolded expert sees unless an arm says otherwise."""
+    baselines: tuple[str, ...] = ("random", "random-moves")
+    """The untrained baselines that fit the game; the experiment evaluates all of them by default."""
+    moves: tuple[int, ...] | None = None
+    """The expert's moves in the env's full action indices (the ``random-moves`` baseline draws from them)."""
+    exploration: str = "lerobot_blindfold.metrics:replay_rows"
+    """``"module:function"`` giving a dataset's per-episode exploration rows (``metrics.dataset_metrics``)."""
+    exploration_labels: tuple[str, str] = ("map coverage", "visitation entropy (bits)")
+    """What the report's coverage and entropy plots show."""
+    score_text: str = "mean episode return (10 x success rate)"
+    """The score as the report's text names it."""
+    episodes_text: str = "episodes per suite and seed"
+    """What the report's ``eval_episodes`` counts."""
+    exploration_text: str = ""
+    """A sentence the report adds on what coverage and entropy mean, if the labels do not say it."""
+
+
+def game_envs() -> dict[str, type]:
+    """Every registered LeRobot env config that states its facts, by game name (a user's registered ones too)."""
+    from lerobot.envs.configs import EnvConfig
+
+    import lerobot_blindfold.envs  # noqa: F401  (registers this package's env configs)
+
+    out: dict[str, type] = {}
+    for cls in EnvConfig.get_known_choices().values():
+        facts = getattr(cls, "facts", None)
+        if isinstance(facts, GameFacts):
+            out.setdefault(facts.name, cls)
+    return out
+
+
+def env_class(game: str) -> type:
+    """The env config class of ``game``; a one-line error naming the games there are."""
+    envs = game_envs()
+    if game not in envs:
+        raise ValueError(f"game={game!r} is not valid; choose one of {list(envs)}")
+    return envs[game]
+
+
+def facts_of(env_type: str) -> GameFacts | None:
+    """The facts of a registered ``--env.type`` (None: no such type, or one without facts)."""
+    from lerobot.envs.configs import EnvConfig
+
+    import lerobot_blindfold.envs  # noqa: F401  (registers this package's env configs)
+
+    cls = EnvConfig.get_known_choices().get(env_type)
+    facts = getattr(cls, "facts", None)
+    return facts if isinstance(facts, GameFacts) else None
