@@ -48,7 +48,7 @@ def main() -> None:
     shown = 0
     print(f"{'expert':<12} {'success':>8} {'mean steps':>11}")
     for name, (ecfg, bcfg) in experts.items():
-        expert, blindfold = ecfg.build("maze", cfg.gym_kwargs), bcfg.pipeline("maze")
+        expert, blindfold = ecfg.build(cfg.facts.name, cfg.gym_kwargs), bcfg.pipeline(cfg.facts.name)
         results = [play(source, env, expert, blindfold, level, level) for level in range(args.levels)]
         if name == "informed":  # picture the level with the longest shortest path
             shown = int(np.argmax([len(t) for _, t in results]))
@@ -57,7 +57,7 @@ def main() -> None:
         print(f"{name:<12} {np.mean([s for s, _ in results]):>8.0%} {np.mean(steps):>11.1f}")
     env.reset(options={"level_seed": shown})
     full = env.render()
-    masked = LocalViewConfig().pipeline("maze")(
+    masked = LocalViewConfig().pipeline(cfg.facts.name)(
         {"render": full.copy(), "agent_center": np.array(env.agent_pixel(512)) / 512}
     )["render"]
     panels = [Image.fromarray(full), Image.fromarray(masked), Image.fromarray(full)]

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_blindfold.tools.check_layers import check
+from lerobot_blindfold.tools.check_layers import check, game_name_literals
 
 PKG = Path(__file__).resolve().parents[1] / "lerobot_blindfold"
 SIMULATORS = sorted(
@@ -43,6 +43,7 @@ def test_game_side_tools_load_no_torch_or_lerobot(module) -> None:
 
 def test_the_package_layering_holds() -> None:
     assert check() == []
+    assert game_name_literals() == []  # no game named outside the simulators, experts and env configs
 
 
 def test_check_layers_catches_circles_upward_imports_and_framework_imports(tmp_path: Path) -> None:
@@ -63,3 +64,21 @@ def test_check_layers_catches_circles_upward_imports_and_framework_imports(tmp_p
     proc = subprocess.run([sys.executable, "-m", "lerobot_blindfold.tools.check_layers"], capture_output=True,
                           text=True, cwd=tmp_path)
     assert proc.returncode == 1 and "layering problem(s)" in proc.stdout
+
+
+def test_check_layers_catches_type_checking_circles_and_game_names(tmp_path: Path) -> None:
+    """A circle hidden under ``if TYPE_CHECKING:`` is still a circle; a game's name as a literal above the games
+    (not in a docstring or a longer string) is a place a new game would have to be added by hand."""
+    pkg = tmp_path / "lerobot_blindfold"
+    shutil.copytree(PKG, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    with open(pkg / "levels.py", "a") as f:  # levels is imported by envs at module level
+        f.write("\nfrom typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from lerobot_blindfold.registration import x\n")
+    with open(pkg / "registration.py", "a") as f:
+        f.write("\nfrom typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from lerobot_blindfold.levels import y\n")
+    with open(pkg / "metrics.py", "a") as f:
+        f.write('\ndef _is_maze(game: str) -> bool:\n    """Is it "maze"?"""\n    return game == "maze"  # a maze\n')
+    problems = check(pkg)
+    assert "import circle between modules: lerobot_blindfold.levels <-> lerobot_blindfold.registration" in problems
+    named = [p for p in problems if "names a game" in p]
+    assert len(named) == 1 and named[0].startswith("lerobot_blindfold/metrics.py:") and "'maze'" in named[0], named
+    assert game_name_literals(pkg) == [named[0].split(" names a game")[0]]

@@ -8,6 +8,8 @@ from lerobot.robots.config import RobotConfig
 
 from lerobot_blindfold.levels import LevelRange
 from lerobot_blindfold.procgen.core import DISTRIBUTION_MODES
+from lerobot_blindfold.procgen.heist import HeistCore
+from lerobot_blindfold.procgen.maze import MazeCore
 
 
 @dataclass(kw_only=True)
@@ -24,7 +26,7 @@ class _SimGameConfig(RobotConfig):
     """Step the env on the no-op action 4 (False: a tick without a move leaves the game as it is, as the
     authors' GUI did; the tick is still recorded by lerobot-record)."""
 
-    game = "maze"
+    game = MazeCore.name
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -55,7 +57,7 @@ class _SimGameConfig(RobotConfig):
 class BlindfoldSimMazeRobotConfig(_SimGameConfig):
     """Procgen maze: a 64x64 camera ``pixels`` and a float ``action`` (a Procgen index, moves 1/3/5/7)."""
 
-    game = "maze"
+    game = MazeCore.name
 
 
 @RobotConfig.register_subclass("blindfold_sim_heist")
@@ -63,7 +65,7 @@ class BlindfoldSimMazeRobotConfig(_SimGameConfig):
 class BlindfoldSimHeistRobotConfig(_SimGameConfig):
     """Procgen heist: a 64x64 camera ``pixels`` and a float ``action`` (a Procgen index, 0-8)."""
 
-    game = "heist"
+    game = HeistCore.name
 
 
 from . import config_sim_peg  # noqa: E402, F401  (registers --robot.type=blindfold_sim_peg with the plugin's import)

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from lerobot_blindfold.peg import GAME
 from lerobot_blindfold.peg.env import PegInsertionEnv
 from lerobot_blindfold.peg.mask import MASK_SUFFIX, hole_masks
 from lerobot_blindfold.peg.scene import WRIST_CAMERAS
@@ -42,7 +43,7 @@ class _Camera:
 class BlindfoldSimPegRobot(SimRobot):
     config_class = BlindfoldSimPegRobotConfig
     name = "blindfold_sim_peg"
-    game = "peg"
+    game = GAME
 
     def __init__(self, config: BlindfoldSimPegRobotConfig) -> None:
         super().__init__(config)

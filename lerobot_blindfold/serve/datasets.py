@@ -31,7 +31,7 @@ from .study import StudyConfig, dataset_key
 LATENCY_KEY = "client_latency_ms"
 """Per frame: key press to the next frame drawn in the participant's browser, in ms; -1 where not measured
 (the step before a reconnect, or a final frame whose acknowledgement never came)."""
-ENV_CONFIGS = {"maze": BlindfoldMazeEnv, "heist": BlindfoldHeistEnv}
+ENV_CONFIGS = {cls.facts.name: cls for cls in (BlindfoldMazeEnv, BlindfoldHeistEnv)}
 
 
 class LatencySource:

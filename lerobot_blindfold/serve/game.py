@@ -18,7 +18,8 @@ import logging
 import time
 from collections import Counter
 from dataclasses import asdict
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol
 
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
@@ -28,7 +29,9 @@ from .player import Player
 from .protocol import MOVES, ProtocolError, RateLimit, action_of, pack_frame, parse
 
 if TYPE_CHECKING:
-    from .server import StudyServer
+    from .datasets import StudyDatasets
+    from .participants import Participants
+    from .study import StudyConfig
 
 log = logging.getLogger("lerobot_blindfold.serve")
 MIME = {".jpg": "image/jpeg", ".png": "image/png", ".webp": "image/webp"}
@@ -74,10 +77,31 @@ class Session:
         return {"done": len(self.done), "total": len(self.plan)}
 
 
+class StudyHost(Protocol):
+    """What the game protocol, the web routes (``web.py``) and the organiser's page (``organiser.py``) use of the
+    server (``server.StudyServer``). A Protocol here, so that they need not import the server that imports them."""
+
+    study: StudyConfig
+    datasets: StudyDatasets
+    participants: Participants
+    sources: dict[str, Any]
+    planned: dict[str, int]
+    ext: str
+    ack_timeout_s: float
+    game: Game
+
+    async def cpu(self, fn: Callable, *args: Any) -> Any: ...
+    async def disk(self, fn: Callable, *args: Any) -> Any: ...
+    def flush_soon(self, key: str | None = None) -> asyncio.Future: ...
+    async def enrol(self) -> str | None: ...
+    async def save_participants(self) -> None: ...
+    def session(self, p: Participant) -> Session: ...
+
+
 class Game:
     """The protocol (``protocol.py``) as the server plays it, for every session of a ``StudyServer``."""
 
-    def __init__(self, server: StudyServer) -> None:
+    def __init__(self, server: StudyHost) -> None:
         self.server = server
         self.study = server.study
         self.mime = MIME[server.ext]

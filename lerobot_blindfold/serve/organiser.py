@@ -18,7 +18,7 @@ from .assignment import condition_order
 from .study import dataset_key
 
 if TYPE_CHECKING:
-    from .server import StudyServer
+    from .game import StudyHost
 
 
 def _mean_std(rows: list[dict[str, Any]], field: str) -> list[float] | None:
@@ -30,7 +30,7 @@ def _success(rows: list[dict[str, Any]]) -> float | None:
     return float(np.mean([r["success"] for r in rows])) if rows else None
 
 
-def progress(server: StudyServer) -> dict[str, Any]:
+def progress(server: StudyHost) -> dict[str, Any]:
     study, datasets = server.study, server.datasets
     per_participant = []
     for p in server.participants.all:

@@ -23,6 +23,7 @@ import math
 import time
 from typing import Any
 
+from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS
 from lerobot_blindfold.ui.game_input import ARROWS, HEIST_DIAGONAL_KEYS, direction_action
 
 MAX_MESSAGE_BYTES = 1024  # the largest valid message is ~80 bytes; anything bigger is refused with an error
@@ -33,9 +34,10 @@ MESSAGE_RATE, MESSAGE_BURST = 30.0, 60.0  # per participant: messages a second o
 # Move names -> Procgen action indices: the pygame window's keys (ui/game_input.py) under the browser's names.
 _DIAGONALS = {"up_left": HEIST_DIAGONAL_KEYS["q"], "up_right": HEIST_DIAGONAL_KEYS["e"],
               "down_left": HEIST_DIAGONAL_KEYS["z"], "down_right": HEIST_DIAGONAL_KEYS["c"]}
+# A game's moves are the ones of its reduced action set (maze: the arrows; heist: the diagonals too).
 MOVES: dict[str, dict[str, int]] = {
-    "maze": {name: direction_action(*d) for name, d in ARROWS.items()},
-    "heist": {name: direction_action(*d) for name, d in {**ARROWS, **_DIAGONALS}.items()},
+    game: {name: direction_action(*d) for name, d in {**ARROWS, **_DIAGONALS}.items() if direction_action(*d) in moves}
+    for game, moves in REDUCED_ACTIONS.items()
 }
 
 _NUMBER = (int, float)

@@ -27,8 +27,12 @@ from typing import Any
 from lerobot_blindfold.blindfolds.config import BlindfoldConfig
 from lerobot_blindfold.levels import LevelRange
 from lerobot_blindfold.procgen.core import DISTRIBUTION_MODES
+from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS
 
-SERVED_GAMES = ("maze", "heist")  # peg (real time, MuJoCo) is not served: its 10 Hz rendering per person is unmeasured
+# The Procgen games, one move per key press; peg (real time, MuJoCo) is not served: its 10 Hz rendering per person
+# is unmeasured.
+SERVED_GAMES = tuple(REDUCED_ACTIONS)
+MAZE, HEIST = SERVED_GAMES
 ORDERS = ("counterbalanced", "as_listed")
 IMAGE_FORMATS = {"jpeg": ".jpg", "png": ".png", "webp": ".webp"}
 NAME = re.compile(r"^[a-z][a-z0-9_]{0,31}$")  # condition and study names become dataset folder names
@@ -240,15 +244,15 @@ PRESETS: dict[str, dict[str, Any]] = {
     # A few minutes per person: try the server, or run a pilot with 4 people.
     "demo": {
         "name": "demo", "participants": 4,
-        "games": [{"game": "maze", "levels": "0:8", "repeats": 2}, {"game": "heist", "levels": "0:4", "repeats": 2}],
+        "games": [{"game": MAZE, "levels": "0:8", "repeats": 2}, {"game": HEIST, "levels": "0:4", "repeats": 2}],
         "conditions": [{"name": "masked", "blindfold": {"type": "local_view"}},
                        {"name": "unmasked", "blindfold": {"type": "none"}}],
     },
     # The paper's: 20 people each play all 200 maze and 200 heist levels, once masked and once unmasked.
     "paper": {
         "name": "paper", "participants": 20,
-        "games": [{"game": "maze", "levels": "0:200", "repeats": 20},
-                  {"game": "heist", "levels": "0:200", "repeats": 20}],
+        "games": [{"game": MAZE, "levels": "0:200", "repeats": 20},
+                  {"game": HEIST, "levels": "0:200", "repeats": 20}],
         "conditions": [{"name": "masked", "blindfold": {"type": "local_view"}},
                        {"name": "unmasked", "blindfold": {"type": "none"}}],
     },

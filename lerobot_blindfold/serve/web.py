@@ -29,7 +29,7 @@ from .organiser import progress
 from .participants import same_secret
 
 if TYPE_CHECKING:
-    from .server import StudyServer
+    from .game import StudyHost
 
 CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob:; connect-src 'self' "
        "ws://{host} wss://{host}; form-action 'self'; frame-ancestors 'none'; base-uri 'none'")
@@ -42,7 +42,7 @@ COOKIE = "bf_participant"  # set on /join only: the same browser coming back to 
 CLOSE_REFUSED = 4403  # closing before accept makes the handshake an HTTP 403
 
 
-def make_app(server: StudyServer) -> Any:
+def make_app(server: StudyHost) -> Any:
     """The ASGI app of ``server``: the routes below, wrapped in the security headers."""
     study, people = server.study, server.participants
 

@@ -1,4 +1,5 @@
-"""Check the package's layering: no import circle, no import of a higher layer, pure simulators.
+"""Check the package's layering: no import circle, no import of a higher layer, pure simulators, game names
+only where games live.
 
     python -m lerobot_blindfold.tools.check_layers      # prints the violations; exit 1 if any
 
@@ -6,8 +7,12 @@ The rule (``docs/architecture.md``): the game packages ``procgen/`` and ``peg/``
 nothing else; every layer above them has one module per game where it needs game-specific code
 (``experts/maze.py``, ``experts/peg.py``, ``record/procgen_source.py``, ``record/peg_source.py``). A module may
 import its own package and any lower layer, never a higher one (lazy imports inside functions count too).
-Simulator modules import neither torch, LeRobot nor draccus. Circles are reported between packages and, for
-module-level imports (the ones that run at import time), between modules.
+Simulator modules import neither torch, LeRobot nor draccus. Circles are reported between packages and between
+modules, for module-level imports (the ones that run at import time) and for ``if TYPE_CHECKING:`` ones: a type
+that two modules need of each other belongs in a third (or is a Protocol), not in a circle hidden from the
+interpreter. A game's name as a string literal (``"maze"``) may appear only in the simulators, the experts and
+the env configs (which state each game's facts, ``envs/facts.py``); anywhere else it is a place a new game would
+have to be added by hand.
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [  # lowest first
     ("analysis and drivers", ("metrics", "experiments", "demo", "tools", "serve")),
 ]
 FORBIDDEN_IN_SIMULATORS = ("torch", "lerobot", "draccus", "torchvision")
+GAME_NAMES = ("maze", "heist", "peg")  # this checker's own list, the one place above the games that names them
+GAME_NAME_HOMES = ("procgen", "peg", "experts", "envs")  # units that may name a game
 LAYER_OF = {unit: i for i, (_, units) in enumerate(LAYERS) for unit in units}
 
 
@@ -47,12 +54,13 @@ def unit_of(module: str) -> str:
 
 
 def _imports(module: str, path: Path) -> list[tuple[str, int, bool]]:
-    """(imported module, line, at module level) for every import in ``path``."""
+    """(imported module, line, at module level) for every import in ``path``; an ``if TYPE_CHECKING:`` import
+    counts as module level (it never runs, but it is the same dependency for the reader and the type checker)."""
     tree = ast.parse(path.read_text(), str(path))
     is_pkg = path.name == "__init__.py"
     top_level = {id(node) for node in tree.body}
-    for node in tree.body:  # imports in a module-level try/if run at import too; `if TYPE_CHECKING:` ones never
-        if isinstance(node, (ast.If, ast.Try)) and "TYPE_CHECKING" not in ast.unparse(getattr(node, "test", node)):
+    for node in tree.body:  # imports in a module-level try/if run at import too
+        if isinstance(node, (ast.If, ast.Try)):
             top_level.update(id(n) for n in ast.walk(node))
     found = []
     for node in ast.walk(tree):
@@ -108,6 +116,20 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return out
 
 
+def game_name_literals(root: Path | None = None) -> list[str]:
+    """``path:line: 'maze'`` for every game name written as a string literal outside ``GAME_NAME_HOMES`` (this
+    checker excepted). Docstrings and longer strings do not count: only a literal that *is* a game's name."""
+    root = root or Path(__file__).resolve().parents[1]
+    found = []
+    for module, path in _modules(root).items():
+        if unit_of(module) in GAME_NAME_HOMES or module == f"{PACKAGE}.tools.check_layers":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Constant) and node.value in GAME_NAMES:
+                found.append(f"{path.relative_to(root.parent)}:{node.lineno}: {node.value!r}")
+    return found
+
+
 def check(root: Path | None = None) -> list[str]:
     """Every violation as one line (empty: the layering holds)."""
     root = root or Path(__file__).resolve().parents[1]
@@ -139,6 +161,8 @@ def check(root: Path | None = None) -> list[str]:
                 module_graph[module].add(target)
     problems += [f"import circle between packages: {' <-> '.join(c)}" for c in _cycles(unit_graph)]
     problems += [f"import circle between modules: {' <-> '.join(c)}" for c in _cycles(module_graph)]
+    problems += [f"{where} names a game outside the simulators, experts and env configs"
+                 for where in game_name_literals(root)]
     return problems
 
 
@@ -147,7 +171,7 @@ def main() -> None:
     for line in problems:
         print(line)
     print(f"{len(problems)} layering problem(s)" if problems else "layers hold: no circle, no upward import, "
-          "pure simulators")
+          "pure simulators, no game name outside the games")
     sys.exit(1 if problems else 0)
 
 

@@ -17,8 +17,10 @@ import time
 from collections import deque
 from typing import Any
 
+from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS
+
 NOOP = 4
-GAMES = ("maze", "heist")
+GAMES = tuple(REDUCED_ACTIONS)  # the Procgen games: one move per key press
 ARROWS: dict[str, tuple[int, int]] = {"left": (-1, 0), "right": (1, 0), "up": (0, 1), "down": (0, -1)}
 HEIST_DIAGONAL_KEYS: dict[str, tuple[int, int]] = {"q": (-1, 1), "e": (1, 1), "z": (-1, -1), "c": (1, -1)}
 
@@ -51,7 +53,7 @@ class GameInput:
 
     def __init__(self, game: str, pg: Any, chord_ms: float = 50.0, stick_threshold: float = 0.5) -> None:
         self.game = check_game(game)
-        self.diagonals = game == "heist"
+        self.diagonals = direction_action(-1, 1) in REDUCED_ACTIONS[game]  # heist's reduced set has them
         self.chord_s = max(0.0, chord_ms) / 1000.0
         self.threshold = stick_threshold
         self.pg = pg
