@@ -67,7 +67,7 @@ def game_envs() -> dict[str, type]:
     """Every registered LeRobot env config that states its facts, by game name (a user's registered ones too)."""
     from lerobot.envs.configs import EnvConfig
 
-    import lerobot_blindfold.envs  # noqa: F401  (registers this package's env configs)
+    import lerobot_blindfold.envs.configs  # noqa: F401  (registers this package's env configs)
 
     out: dict[str, type] = {}
     for cls in EnvConfig.get_known_choices().values():
@@ -89,7 +89,7 @@ def facts_of(env_type: str) -> GameFacts | None:
     """The facts of a registered ``--env.type`` (None: no such type, or one without facts)."""
     from lerobot.envs.configs import EnvConfig
 
-    import lerobot_blindfold.envs  # noqa: F401  (registers this package's env configs)
+    import lerobot_blindfold.envs.configs  # noqa: F401  (registers this package's env configs)
 
     cls = EnvConfig.get_known_choices().get(env_type)
     facts = getattr(cls, "facts", None)
