@@ -1,5 +1,6 @@
-"""Write a new blindfold and record with it: a cone of sight facing the agent's last move (plus a small lit
-disc around it), as a registered LeRobot processor step and a `--blindfold.type=cone` choice.
+"""Write a new blindfold, record with it and run it as an arm of an experiment: a cone of sight facing the
+agent's last move (plus a small lit disc around it), as a registered LeRobot processor step and a
+`--blindfold.type=cone` choice.
 
     .venv/bin/python examples/custom_blindfold.py [--half-angle 35] [--out outputs/examples/custom_blindfold]
 
@@ -9,7 +10,9 @@ builds it for a game. The script saves what the operator sees through the cone (
 `--blindfold.type=cone` through `lerobot-blindfold-record`'s own parser (registered in this process; put the
 classes in a module your command imports to use them from the shell). The informed expert reads the level, not
 the view, so it records fine; our scripted blindfolded expert understands only the `local_view` disc, so a cone
-is for human operators (`--expert.type=human`).
+is for human operators (`--expert.type=human`). Last, a tiny `lerobot-blindfold-experiment` (through its own
+parser) compares the informed expert seeing everything with the informed expert behind the cone: an arm holds
+any registered blindfold, `--arms='[informed, {name: cone35, expert: informed, blindfold: {type: cone}}]'`.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from PIL import Image
 
 from lerobot_blindfold.blindfolds.config import BlindfoldConfig
 from lerobot_blindfold.envs.configs import BlindfoldMazeEnv
+from lerobot_blindfold.experiments.run import run_experiment
 from lerobot_blindfold.experts.config import InformedExpertConfig
 from lerobot_blindfold.record.recorder import record
 from lerobot_blindfold.record.sources import make_source
@@ -117,6 +121,18 @@ def main() -> None:
     record()
     meta = json.loads((root / "meta" / "blindfold.json").read_text())
     print(f"meta/blindfold.json records the blindfold as {meta['blindfold']}; {len(meta['episodes'])} episodes")
+
+    # 3. The cone as an arm of a (tiny) experiment: record, lerobot-train, evaluate, report.
+    arm = f"{{name: cone, expert: informed, blindfold: {{type: cone, half_angle_deg: {args.half_angle}}}}}"
+    results = run_experiment([
+        "--preset=maze-tiny", f"--output_dir={out / 'experiment'}", f"--arms=[informed,{arm}]",
+        f"--train_levels=0:{2 if fast else 12}", "--episodes_per_level=1", "--seeds=[0]", f"--steps={4 if fast else 30}",
+        "--eval_points=1", f"--eval_episodes={2 if fast else 6}", f"--eval_batch_size={2 if fast else 6}",
+        "--baselines=[random]",
+    ])
+    cone = results["arms"]["cone"]
+    print(f"the cone arm: {cone['demonstrations']} demonstrations; its clone scores "
+          f"{cone['final']['unseen_levels'][0]:.2f} on unseen levels (results in {out / 'experiment'})")
 
 
 if __name__ == "__main__":

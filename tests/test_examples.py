@@ -14,12 +14,12 @@ import pytest
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ORDER = ["play_blindfolded.py", "record_and_inspect.py", "train_and_evaluate.py", "custom_blindfold.py",
          "results_notebook.py"]
-PRODUCES = {  # file each example must leave under its outputs/examples/, and a line its output must contain
+PRODUCES = {  # file each example must leave under its outputs/examples/, and lines its output must contain
     "play_blindfolded.py": ("play_blindfolded/peg.png", "the operator's view"),
     "record_and_inspect.py": ("maze_bf/meta/blindfold.json", "first stored frame equals the raw observation: True"),
     "train_and_evaluate.py": ("train_and_evaluate/checkpoints/last/pretrained_model/model.safetensors",
                               "unseen_levels: mean return"),
-    "custom_blindfold.py": ("custom_blindfold/cone.png", "'type': 'cone'"),
+    "custom_blindfold.py": ("custom_blindfold/experiment/results.json", "'type': 'cone'", "the cone arm: 2 demonstrations"),
     "results_notebook.py": ("results_notebook.png", "random-moves (baseline)"),
 }
 
@@ -39,7 +39,8 @@ def test_examples_run_in_fast_mode(tmp_path) -> None:
                               text=True, timeout=240)
         walls[name] = time.perf_counter() - t0
         assert proc.returncode == 0, f"{name}:\n{proc.stdout[-1500:]}\n{proc.stderr[-3000:]}"
-        produced, line = PRODUCES[name]
+        produced, *lines = PRODUCES[name]
         assert (tmp_path / "outputs" / "examples" / produced).exists(), name
-        assert line in proc.stdout, f"{name}:\n{proc.stdout[-2000:]}"
+        for line in lines:
+            assert line in proc.stdout, f"{name}:\n{proc.stdout[-2000:]}"
     print(walls)
