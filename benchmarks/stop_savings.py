@@ -16,7 +16,8 @@ import json
 import statistics
 from pathlib import Path
 
-from lerobot_blindfold.envs.facts import ScoreKind, env_class
+from lerobot_blindfold.envs.configs import env_class
+from lerobot_blindfold.envs.facts import ScoreKind
 from lerobot_blindfold.experiments.run import plateaued
 
 

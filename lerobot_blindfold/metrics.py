@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_blindfold.envs.facts import facts_of
 from lerobot_blindfold.peg.shapes import quat_yaw
 from lerobot_blindfold.procgen.gym_env import ProcgenEnv
 from lerobot_blindfold.record.journal import (
@@ -100,9 +99,9 @@ def check_dataset(root: Path) -> dict[str, Any]:
         raise ValueError(f"cannot read {root}: {len(pending)} finished episodes are in {JOURNAL_DIR}/ but not in "
                          "the dataset (its recording stopped or is running); rerun it with --resume=true to add them")
     check_consistent(root, len(meta["episodes"]), action="read")
-    if facts_of(meta["env"].get("type", "")) is None:
-        from lerobot_blindfold.envs.facts import game_envs
+    from lerobot_blindfold.envs.configs import facts_of, game_envs  # LeRobot's registry: loaded when a dataset is read
 
+    if facts_of(meta["env"].get("type", "")) is None:
         raise ValueError(f"{root} holds a {meta['env'].get('game')!r} dataset; exploration metrics are for the "
                          f"games of registered env configs: {', '.join(game_envs())}")
     if not meta["episodes"]:
@@ -125,6 +124,8 @@ def dataset_metrics(root: Path) -> dict[str, Any]:
     meta = check_dataset(root)
     env_meta = meta["env"]
     game = env_meta["game"]
+    from lerobot_blindfold.envs.configs import facts_of
+
     module, name = facts_of(env_meta["type"]).exploration.split(":")  # the game's own rows (its env config's facts)
     rows = getattr(importlib.import_module(module), name)(root, env_meta)
     if len(rows) != len(meta["episodes"]):  # the counts agree, so the frames are labelled with other episodes

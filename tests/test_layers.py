@@ -82,3 +82,15 @@ def test_check_layers_catches_type_checking_circles_and_game_names(tmp_path: Pat
     named = [p for p in problems if "names a game" in p]
     assert len(named) == 1 and named[0].startswith("lerobot_blindfold/metrics.py:") and "'maze'" in named[0], named
     assert game_name_literals(pkg) == [named[0].split(" names a game")[0]]
+
+
+def test_check_layers_catches_lazy_circles(tmp_path: Path) -> None:
+    """Two modules that import each other inside functions are a circle too: it only works because one side waits."""
+    pkg = tmp_path / "lerobot_blindfold"
+    shutil.copytree(PKG, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    with open(pkg / "envs" / "facts.py", "a") as f:  # envs.configs imports facts (via the env configs) at the top
+        f.write("\n\ndef _registered():\n    from lerobot_blindfold.envs import configs\n    return configs\n")
+    problems = check(pkg)
+    assert any(p.startswith("import circle between modules:") and "lerobot_blindfold.envs.facts" in p
+               and "lerobot_blindfold.envs.configs" in p for p in problems), problems
+

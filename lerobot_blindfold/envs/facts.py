@@ -61,36 +61,3 @@ class GameFacts:
     """What the report's ``eval_episodes`` counts."""
     exploration_text: str = ""
     """A sentence the report adds on what coverage and entropy mean, if the labels do not say it."""
-
-
-def game_envs() -> dict[str, type]:
-    """Every registered LeRobot env config that states its facts, by game name (a user's registered ones too)."""
-    from lerobot.envs.configs import EnvConfig
-
-    import lerobot_blindfold.envs.configs  # noqa: F401  (registers this package's env configs)
-
-    out: dict[str, type] = {}
-    for cls in EnvConfig.get_known_choices().values():
-        facts = getattr(cls, "facts", None)
-        if isinstance(facts, GameFacts):
-            out.setdefault(facts.name, cls)
-    return out
-
-
-def env_class(game: str) -> type:
-    """The env config class of ``game``; a one-line error naming the games there are."""
-    envs = game_envs()
-    if game not in envs:
-        raise ValueError(f"game={game!r} is not valid; choose one of {list(envs)}")
-    return envs[game]
-
-
-def facts_of(env_type: str) -> GameFacts | None:
-    """The facts of a registered ``--env.type`` (None: no such type, or one without facts)."""
-    from lerobot.envs.configs import EnvConfig
-
-    import lerobot_blindfold.envs.configs  # noqa: F401  (registers this package's env configs)
-
-    cls = EnvConfig.get_known_choices().get(env_type)
-    facts = getattr(cls, "facts", None)
-    return facts if isinstance(facts, GameFacts) else None

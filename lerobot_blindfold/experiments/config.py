@@ -33,7 +33,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from lerobot_blindfold.envs.facts import GameFacts, env_class
+from lerobot_blindfold.envs.configs import env_class
+from lerobot_blindfold.envs.facts import GameFacts
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experiments.arms import ArmConfig, parse_arm
 from lerobot_blindfold.experiments.launch import LAUNCHERS, RayConfig

@@ -8,7 +8,8 @@ nothing else; every layer above them has one module per game where it needs game
 (``experts/maze.py``, ``experts/peg.py``, ``record/procgen_source.py``, ``record/peg_source.py``). A module may
 import its own package and any lower layer, never a higher one (lazy imports inside functions count too).
 Simulator modules import neither torch, LeRobot nor draccus. Circles are reported between packages and between
-modules, for module-level imports (the ones that run at import time) and for ``if TYPE_CHECKING:`` ones: a type
+modules, for every import: module-level ones, lazy ones inside functions (a circle that only works because one side
+waits) and ``if TYPE_CHECKING:`` ones: a type
 that two modules need of each other belongs in a third (or is a Protocol), not in a circle hidden from the
 interpreter. A game's name as a string literal (``"maze"``) may appear only in the simulators, the experts and
 the env configs (which state each game's facts, ``envs/facts.py``); anywhere else it is a place a new game would
@@ -53,19 +54,15 @@ def unit_of(module: str) -> str:
     return parts[1] if len(parts) > 1 else "__init__"
 
 
-def _imports(module: str, path: Path) -> list[tuple[str, int, bool]]:
-    """(imported module, line, at module level) for every import in ``path``; an ``if TYPE_CHECKING:`` import
-    counts as module level (it never runs, but it is the same dependency for the reader and the type checker)."""
+def _imports(module: str, path: Path) -> list[tuple[str, int]]:
+    """(imported module, line) for every import in ``path``: at module level, under ``if TYPE_CHECKING:`` (it never
+    runs, but it is the same dependency for the reader and the type checker) or inside a function."""
     tree = ast.parse(path.read_text(), str(path))
     is_pkg = path.name == "__init__.py"
-    top_level = {id(node) for node in tree.body}
-    for node in tree.body:  # imports in a module-level try/if run at import too
-        if isinstance(node, (ast.If, ast.Try)):
-            top_level.update(id(n) for n in ast.walk(node))
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            found += [(a.name, node.lineno, id(node) in top_level) for a in node.names]
+            found += [(a.name, node.lineno) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = module.split(".") if is_pkg else module.split(".")[:-1]
@@ -73,9 +70,9 @@ def _imports(module: str, path: Path) -> list[tuple[str, int, bool]]:
                 target = ".".join(base + ([node.module] if node.module else []))
             else:
                 target = node.module or ""
-            found.append((target, node.lineno, id(node) in top_level))
+            found.append((target, node.lineno))
             if target.startswith(PACKAGE):  # `from pkg import x`: x may be a module
-                found += [(f"{target}.{a.name}", node.lineno, id(node) in top_level) for a in node.names]
+                found += [(f"{target}.{a.name}", node.lineno) for a in node.names]
     return found
 
 
@@ -142,7 +139,7 @@ def check(root: Path | None = None) -> list[str]:
         if unit not in LAYER_OF:
             problems.append(f"{module}: '{unit}' is in no layer of tools/check_layers.LAYERS")
             continue
-        for target, line, at_top in _imports(module, path):
+        for target, line in _imports(module, path):
             where = f"{path.relative_to(root.parent)}:{line}"
             top = target.split(".")[0]
             if top != PACKAGE:
@@ -157,7 +154,7 @@ def check(root: Path | None = None) -> list[str]:
                 if LAYER_OF.get(other, -1) > LAYER_OF[unit]:
                     problems.append(f"{where}: {module} ({LAYERS[LAYER_OF[unit]][0]}) imports {target} "
                                     f"({LAYERS[LAYER_OF[other]][0]}), a higher layer")
-            if at_top and target != module and target in modules and not modules[target].name == "__init__.py":
+            if target != module and target in modules and not modules[target].name == "__init__.py":
                 module_graph[module].add(target)
     problems += [f"import circle between packages: {' <-> '.join(c)}" for c in _cycles(unit_graph)]
     problems += [f"import circle between modules: {' <-> '.join(c)}" for c in _cycles(module_graph)]
