@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,6 +177,17 @@ def test_tiny_peg_experiment_end_to_end(tmp_path) -> None:
             assert len(arm["final_episode_successes"][suite]) == 2  # 1 seed x 2 attempts x 1 shape
     table = (out / "results.md").read_text()
     assert "train shapes square; unseen shapes circle" in table and "| arm | square | circle* |" in table
+    # The checkpoint trained on cached features also runs under LeRobot's own `lerobot-eval` (live frames).
+    checkpoint = out / "runs" / "blindfolded" / "seed0" / "checkpoints" / "last" / "pretrained_model"
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl", "WANDB_MODE": "disabled"}
+    proc = subprocess.run([
+        str(Path(sys.executable).with_name("lerobot-eval")), f"--policy.path={checkpoint}", "--policy.device=cpu",
+        "--env.type=blindfold_peg", "--env.max_steps=4", "--env.image_size=64", "--env.train_shapes=square",
+        "--env.unseen_shapes=circle", "--eval.n_episodes=1", "--eval.batch_size=1", "--eval.use_async_envs=false",
+        f"--output_dir={tmp_path / 'eval'}"], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    groups = json.loads((tmp_path / "eval" / "eval_info.json").read_text())["per_group"]
+    assert set(groups) == {"train_shapes", "unseen_shapes"} and all(g["n_episodes"] == 1 for g in groups.values())
 
 
 def test_peg_arms_and_presets() -> None:
