@@ -86,7 +86,8 @@ class Experiment:
 
     # -- 1. demonstrations --------------------------------------------------------------------------
     def env_config(self) -> Any:
-        return env_config(self.cfg)
+        """The LeRobot env config the experiment records on and evaluates with (built and checked by its config)."""
+        return self.cfg.env_config
 
     def dataset_dir(self, arm: ArmConfig) -> Path:
         return self.out / "data" / arm.name.replace("@", "_n" if arm.noise is not None else "_r")
@@ -191,12 +192,12 @@ class Experiment:
         missing ones in one single-threaded process (lerobot-eval's pieces; see ``experiments.evaluate``)."""
         todo = [(what, cache) for what, cache in items if not cache.exists()]
         if todo:
-            c = self.cfg
+            c, env = self.cfg, self.env_config()
             cmd = [
                 sys.executable, "-m", "lerobot_blindfold.experiments.evaluate",
                 *[str(x) for pair in todo for x in pair],
-                f"--env-json={json.dumps(env_fields(self.env_config()))}",
-                f"--env-module={type(self.env_config()).__module__}",  # registers a user's env config there too
+                f"--env-json={json.dumps(env_fields(env))}",
+                f"--env-module={type(env).__module__}",  # registers a user's env config there too
                 f"--episodes={c.eval_episodes}", f"--batch-size={c.eval_batch_size}", f"--seed={c.eval_seed}",
                 f"--device={c.policy.device}", f"--loop={c.eval_loop}",
             ]
@@ -361,11 +362,6 @@ def training_cost(cfg: ExperimentConfig, arm: str, seed: int, dataset: Path) -> 
 
 def baseline_job(cfg: ExperimentConfig, kind: str) -> dict[int, Any]:
     return Experiment(cfg).baseline_job(kind)
-
-
-def env_config(cfg: ExperimentConfig) -> Any:
-    """The LeRobot env config the experiment records on and evaluates with."""
-    return cfg.env_config
 
 
 def env_fields(env: Any) -> dict[str, Any]:
