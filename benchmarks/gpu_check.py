@@ -139,14 +139,15 @@ def project(preset: str, frames_per_s: float, eval_fps: float, mem_gb: float, gp
 
     cfg = parse_args([f"--preset={preset}"])
     steps_per_s = frames_per_s / (cfg.batch_size * cfg.policy.history)
-    levels = 200 if cfg.game != "peg" else len(cfg.train_shapes.split(","))
+    game = cfg.facts.name
+    levels = 200 if game != "peg" else len(cfg.env.train_shape_list)
     train_s = evals = 0.0
     for arm in cfg.arm_specs:
-        frames = levels * cfg.episodes_per_level * FRAMES_PER_DEMO[(cfg.game, arm.expert)]
+        frames = levels * cfg.episodes_per_level * FRAMES_PER_DEMO[(game, arm.expert)]
         steps = epochs_to_steps(cfg.epochs, int(frames), cfg.batch_size) if cfg.epochs else cfg.steps
         train_s += len(cfg.seeds) * steps / steps_per_s
         # Worst case for evaluation: every episode runs to the timeout on both suites.
-        timeout = {"maze": 500, "heist": 1000, "peg": 150}[cfg.game]
+        timeout = {"maze": 500, "heist": 1000, "peg": 150}[game]
         evals += len(cfg.seeds) * cfg.eval_points * 2 * cfg.eval_episodes * timeout / eval_fps
     fit = max(1, int(gpu_gb // mem_gb)) if mem_gb == mem_gb and mem_gb > 0 else 1
     return {"preset": preset, "runs": len(cfg.arm_specs) * len(cfg.seeds), "train_h": train_s / 3600,

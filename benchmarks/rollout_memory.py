@@ -111,16 +111,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     import torch
 
     from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
+    from lerobot_blindfold.experiments.config import env_from_config
     from lerobot_blindfold.experiments.evaluate import evaluate_checkpoint
 
     t0 = time.perf_counter()
     if args.from_experiment:
         config, checkpoints = experiment_checkpoints(args.from_experiment)
-        if config["game"] != "maze":
-            raise SystemExit(f"error: {args.from_experiment} is a {config['game']!r} experiment; this benchmark is for maze")
-        args.unseen, args.eval_episodes, args.eval_seed = config["unseen_levels"], config["eval_episodes"], config["eval_seed"]
-        env_cfg = BlindfoldMazeEnv(train_levels=config["train_levels"], unseen_levels=config["unseen_levels"],
-                                   distribution_mode=config["distribution_mode"])
+        env_cfg = env_from_config(config)
+        if not isinstance(env_cfg, BlindfoldMazeEnv):
+            raise SystemExit(f"error: {args.from_experiment} is a {env_cfg.type!r} experiment; this benchmark is for "
+                             "blindfold_maze")
+        args.unseen, args.eval_episodes, args.eval_seed = env_cfg.unseen_levels, config["eval_episodes"], config["eval_seed"]
         dataset = {"from_experiment": str(args.from_experiment)}
         args.out = args.out / args.from_experiment.name
     else:

@@ -16,8 +16,8 @@ import json
 import statistics
 from pathlib import Path
 
-from lerobot_blindfold.envs.configs import env_class
 from lerobot_blindfold.envs.facts import ScoreKind
+from lerobot_blindfold.experiments.config import env_from_config
 from lerobot_blindfold.experiments.run import plateaued
 
 
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--patience", type=int, nargs="+", default=[1, 2])
     args = p.parse_args(argv)
     config = json.loads((args.experiment / "config.json").read_text())
-    facts = env_class(config["game"]).facts  # the game's score and suites
+    facts = env_from_config(config).facts  # the game's score and suites
     kind, suite = facts.score, facts.suites[0]
     rows = []
     for arm_dir in sorted((args.experiment / "evals").iterdir()):

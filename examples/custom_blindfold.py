@@ -126,7 +126,8 @@ def main() -> None:
     arm = f"{{name: cone, expert: informed, blindfold: {{type: cone, half_angle_deg: {args.half_angle}}}}}"
     results = run_experiment([
         "--preset=maze-tiny", f"--output_dir={out / 'experiment'}", f"--arms=[informed,{arm}]",
-        f"--train_levels=0:{2 if fast else 12}", "--episodes_per_level=1", "--seeds=[0]", f"--steps={4 if fast else 30}",
+        f"--env.train_levels=0:{2 if fast else 12}", "--episodes_per_level=1", "--seeds=[0]",
+        f"--steps={4 if fast else 30}",
         "--eval_points=1", f"--eval_episodes={2 if fast else 6}", f"--eval_batch_size={2 if fast else 6}",
         "--baselines=[random]",
     ])

@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-TINY = ["--preset=maze-tiny", "--train_levels=0:4", "--episodes_per_level=1", "--seeds=[0]", "--steps=4",
+TINY = ["--preset=maze-tiny", "--env.train_levels=0:4", "--episodes_per_level=1", "--seeds=[0]", "--steps=4",
         "--eval_points=1", "--eval_episodes=4", "--eval_batch_size=4"]
 
 

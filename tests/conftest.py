@@ -65,7 +65,7 @@ def one_torch_thread() -> Iterator[None]:
 
 # The tiny experiment both the end-to-end test and the Ray-vs-local test need: run once per session.
 TINY_EXPERIMENT = [
-    "--preset=maze-tiny", "--train_levels=0:6", "--episodes_per_level=1", "--seeds=[0,1]", "--steps=8",
+    "--preset=maze-tiny", "--env.train_levels=0:6", "--episodes_per_level=1", "--seeds=[0,1]", "--steps=8",
     "--eval_points=2", "--eval_episodes=3", "--eval_batch_size=3",
 ]
 

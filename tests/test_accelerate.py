@@ -9,7 +9,7 @@ import pytest
 from lerobot_blindfold.experiments.run import run_experiment
 
 TINY = [
-    "--preset=maze-tiny", "--train_levels=0:6", "--episodes_per_level=1", "--arms=[informed]", "--seeds=[0]",
+    "--preset=maze-tiny", "--env.train_levels=0:6", "--episodes_per_level=1", "--arms=[informed]", "--seeds=[0]",
     "--baselines=[]", "--steps=8", "--eval_points=2", "--eval_episodes=3", "--eval_batch_size=3",
 ]
 

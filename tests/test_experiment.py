@@ -13,9 +13,17 @@ import pytest
 from PIL import Image
 
 from lerobot_blindfold.blindfolds.config import HoleMaskConfig, LocalViewConfig, NoBlindfoldConfig
-from lerobot_blindfold.envs.configs import BlindfoldMazeEnv, BlindfoldPegEnv
-from lerobot_blindfold.experiments.config import ArmConfig, ExperimentConfig, parse_arm
+from lerobot_blindfold.envs.configs import BlindfoldHeistEnv, BlindfoldMazeEnv, BlindfoldPegEnv
+from lerobot_blindfold.experiments.config import (
+    ArmConfig,
+    ExperimentConfig,
+    encode_config,
+    env_from_config,
+    parse_arm,
+    upgrade_config,
+)
 from lerobot_blindfold.experiments.report import compare
+from lerobot_blindfold.experiments.resume import check_resume
 from lerobot_blindfold.experiments.run import parse_args, run_experiment
 
 from conftest import TINY_EXPERIMENT as TINY
@@ -87,7 +95,7 @@ def test_tiny_experiment_end_to_end_and_resume(tiny_experiment) -> None:
 
     # A rerun whose settings would change what a cached stage holds is refused, naming the field.
     for flag, field in (("--policy.hidden_dim=64", "policy.hidden_dim"), ("--eval_episodes=4", "eval_episodes"),
-                        ("--unseen_levels=5000:max", "unseen_levels"), ("--episodes_per_level=3", "episodes_per_level")):
+                        ("--env.unseen_levels=5000:max", "env.unseen_levels"), ("--episodes_per_level=3", "episodes_per_level")):
         with pytest.raises(SystemExit, match=rf"cannot resume .*: --{field}=.* here but .* in its config.json"):
             run_experiment([*TINY, flag, f"--output_dir={out}"])
     with pytest.raises(SystemExit, match="--steps=4 is fewer than the 8"):
@@ -105,7 +113,7 @@ def test_tiny_experiment_end_to_end_and_resume(tiny_experiment) -> None:
 
 def test_presets_and_overrides() -> None:
     cfg = parse_args(["--preset=maze-quick", "--steps=7"])
-    assert cfg.steps == 7 and cfg.train_levels == "0:100" and cfg.arms == ["informed", "blindfolded"]
+    assert cfg.steps == 7 and cfg.env.train_levels == "0:100" and cfg.arms == ["informed", "blindfolded"]
     assert parse_args(["--preset=maze-100"]).arms == ["informed", "informed-ext", "blindfolded"]
     with pytest.raises(SystemExit, match="maze-quick"):
         parse_args(["--preset=nope"])
@@ -133,17 +141,57 @@ def test_any_policy_field_reaches_lerobot_train_unnamed_by_the_experiment() -> N
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "message"),
+    ("argv", "message"),
     [
-        ({"train_levels": "0:300", "unseen_levels": "250:max"}, "overlap"),
-        ({"arms": ["informed", "peeking"]}, "unknown arm 'peeking'"),
-        ({"arms": ["informed-ext"]}, "add 'blindfolded'"),
-        ({"game": "pong"}, "game='pong'"),
+        (["--env.train_levels=0:300", "--env.unseen_levels=250:max"], "overlap"),
+        (["--arms=[informed,peeking]"], "unknown arm 'peeking'"),
+        (["--arms=[informed-ext]"], "add 'blindfolded'"),
+        (["--env.type=aloha"], r"^error: --env.type='aloha' is not a game the experiment can run; choose one of "
+                               r"\['blindfold_heist', 'blindfold_maze', 'blindfold_peg'\]$"),
+        # The flags of the experiment before its env was LeRobot's: the flag to write instead.
+        (["--game=peg"], r"^error: --game=peg is now --env.type=blindfold_peg "),
+        (["--train_levels=0:10"], r"^error: --train_levels=0:10 is now --env.train_levels=0:10 "),
+        (["--peg_max_steps=50"], r"^error: --peg_max_steps=50 is now --env.max_steps=50 "),
     ],
 )
-def test_bad_settings_raise_clear_errors(kwargs, message) -> None:
-    with pytest.raises(ValueError, match=message):
-        ExperimentConfig(**kwargs)
+def test_bad_settings_raise_clear_errors(argv, message) -> None:
+    with pytest.raises(SystemExit, match=message):
+        parse_args(["--preset=maze-tiny", *argv])
+
+
+def test_the_env_is_lerobots_env_config() -> None:
+    """--env is LeRobot's env choice: its fields as --env.<field>, its own checks; another --env.type than the
+    preset's starts from that env's defaults (the preset's --env.* flags were for its own)."""
+    cfg = parse_args(["--preset=maze-quick", "--env.unseen_levels=5000:max"])
+    assert cfg.env == BlindfoldMazeEnv(train_levels="0:100", unseen_levels="5000:max") and cfg.facts.name == "maze"
+    assert parse_args(["--preset=maze-quick", "--env.type=blindfold_maze"]).env.train_levels == "0:100"
+    heist = parse_args(["--preset=maze-quick", "--env.type=blindfold_heist"])
+    assert heist.env == BlindfoldHeistEnv() and heist.suites == ("train_levels", "unseen_levels")
+    peg = parse_args(["--preset=maze-tiny", "--env.type=blindfold_peg", "--env.train_shapes=square",
+                      "--env.max_steps=40"])
+    assert (peg.env.train_shape_list, peg.env.max_steps, peg.baselines) == (("square",), 40, ["random"])
+    with pytest.raises(SystemExit, match=r"max_steps=0 must be >= 1"):  # the env config's own check, the only one
+        parse_args(["--preset=peg-tiny", "--env.max_steps=0"])
+    # Saved configs hold the env as JSON and read back to the same env config.
+    for preset in ("maze-tiny", "peg-cpu", "heist-cpu"):
+        cfg = parse_args([f"--preset={preset}"])
+        saved = json.loads(json.dumps(encode_config(cfg)))
+        assert saved["env"]["type"] == cfg.env.type and "features" not in saved["env"]
+        assert env_from_config(saved) == cfg.env
+
+
+def test_a_folder_written_before_the_env_was_nested_resumes(tmp_path) -> None:
+    """config.json of an experiment folder from before --env (``game``, ``train_levels``, ...; this file is the one
+    maze-tiny wrote at bcb1f9a) compares as the env it stood for: the same settings resume, a changed one is
+    refused naming --env.<field>, and the report reads the old config."""
+    legacy = json.loads((Path(__file__).parent / "data" / "maze_tiny_config_bcb1f9a.json").read_text())
+    assert legacy["game"] == "maze" and "env" not in legacy
+    (tmp_path / "config.json").write_text(json.dumps(legacy))
+    cfg = parse_args(["--preset=maze-tiny"])
+    check_resume(tmp_path, encode_config(cfg))  # nothing refused
+    assert env_from_config(legacy) == cfg.env and upgrade_config(legacy) == json.loads(json.dumps(encode_config(cfg)))
+    with pytest.raises(ValueError, match=r"--env.train_levels='0:6' here but '0:12' in its config.json"):
+        check_resume(tmp_path, encode_config(parse_args(["--preset=maze-tiny", "--env.train_levels=0:6"])))
 
 
 @pytest.mark.slow
@@ -193,16 +241,16 @@ def test_tiny_peg_experiment_end_to_end(tmp_path) -> None:
 def test_peg_arms_and_presets() -> None:
     assert parse_arm("noise@170", BlindfoldPegEnv.facts) == ArmConfig("noise@170", "blindfolded", HoleMaskConfig(170))
     noise = parse_args(["--preset=peg-noise"])
-    assert noise.game == "peg" and noise.suites == ("train_shapes", "unseen_shapes")
+    assert noise.facts.name == "peg" and noise.suites == ("train_shapes", "unseen_shapes")
     assert [a.noise for a in noise.arm_specs] == [None, 100, 170, 200]
     for k in (2, 3, 4, 5):
         cfg = parse_args([f"--preset=peg-k{k}"])
-        assert len(cfg.train_shapes.split(",")) == k and cfg.unseen_shapes == "rest"
+        assert len(cfg.env.train_shape_list) == k and cfg.env.unseen_shapes == "rest"
     for argv, message in [
         (["--preset=peg-tiny", "--arms=[blindfolded@0.1]"], r"sets the radius of peg's blindfold \(hole_mask\), "
          r"which has none; valid for peg: informed, informed-ext, blindfolded, noise@<P>$"),
         (["--preset=maze-quick", "--arms=[noise@100]"], "sets the max_noise of maze's blindfold"),
-        (["--preset=peg-tiny", "--unseen_shapes=square,star"], r"overlap in \['square'\]"),
+        (["--preset=peg-tiny", "--env.unseen_shapes=square,star"], r"overlap in \['square'\]"),
         (["--preset=peg-tiny", "--arms=[noise@300]"], r"max_noise=300 must be in \[0, 255\]"),
         (["--preset=peg-tiny", "--arms=[noise@1.5]"], "'1.5' after '@' is not an integer"),
         (["--preset=peg-tiny", "--baselines=[random-moves]"], r"'random-moves' does not fit peg; choose from \['random'\]"),

@@ -191,7 +191,8 @@ def test_a_game_from_outside_the_package_runs_the_experiment_end_to_end(tmp_path
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]))
     out = tmp_path / "corridor"
     results = run_experiment([
-        "--preset=maze-tiny", "--game=corridor", f"--output_dir={out}", "--train_levels=0:3", "--unseen_levels=3:5",
+        "--preset=maze-tiny", "--env.type=toy_corridor", "--env.train_levels=0:3", "--env.unseen_levels=3:5",
+        f"--output_dir={out}",
         "--arms=[{name: informed, expert: corridor_informed, blindfold: {type: none}},"
         "{name: blindfolded, expert: corridor_blindfolded}]",
         "--episodes_per_level=1", "--seeds=[0]", "--steps=4", "--eval_points=1", "--eval_episodes=2",

@@ -1,5 +1,5 @@
-"""The experiment's settings (``--<field>=...``, the policy's as ``--policy.<field>=...``) and its named presets
-(``--preset=NAME``).
+"""The experiment's settings (``--<field>=...``; the game's as LeRobot's ``--env.type=... --env.<field>=...``, the
+policy's as ``--policy.<field>=...``) and its named presets (``--preset=NAME``).
 
 An experiment compares *arms*: demonstration datasets recorded by one expert under one blindfold, each
 cloned by ``blindfolded_bc`` with identical training settings on several seeds, and evaluated on training
@@ -33,7 +33,10 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from lerobot_blindfold.envs.configs import env_class
+import draccus
+from lerobot.envs.configs import EnvConfig
+
+from lerobot_blindfold.envs.configs import env_class, game_envs
 from lerobot_blindfold.envs.facts import GameFacts
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experiments.arms import ArmConfig, parse_arm
@@ -48,22 +51,11 @@ class ExperimentConfig:
     """Named settings to start from (see PRESETS); any other flag overrides them."""
     output_dir: str | None = None
     """Where everything goes (default outputs/experiments/<preset>); re-running resumes from it."""
-    game: str = BlindfoldMazeEnv.facts.name
-    """The game: the ``facts.name`` of a registered env config ('maze', 'heist', 'peg', or a user's)."""
-    distribution_mode: str = "easy"
-    """Procgen difficulty."""
-    train_levels: str = "0:100"
-    """Levels the experts demonstrate and the policies train on ('lo:hi')."""
-    unseen_levels: str = "1000:max"
-    """Levels for the unseen-levels suite ('lo:hi' or 'lo:max'); never overlapping the training levels."""
-    train_shapes: str = "hexagon,star,square,plus,triangle"
-    """Peg: shapes demonstrated and trained on (comma-separated)."""
-    unseen_shapes: str = "rest"
-    """Peg: shapes of the unseen suite ("rest": every other shape); never overlapping the training shapes."""
-    image_size: int = 128
-    """Peg: side of the wrist images (px), recorded and evaluated."""
-    peg_max_steps: int = 300
-    """Peg: episode step limit (10 Hz control steps), recording and evaluation (SERL's peg task: 100)."""
+    env: EnvConfig = field(default_factory=lambda: BlindfoldMazeEnv(train_levels="0:100", unseen_levels="1000:max"))
+    """The game, as LeRobot's ``--env.type=...`` with its fields as ``--env.<field>=...`` (e.g. ``--env.type=
+    blindfold_maze --env.train_levels=0:100 --env.unseen_levels=1000:max``; ``blindfold_peg``'s
+    ``--env.train_shapes``, ``--env.image_size``, ``--env.max_steps``): any registered env config with ``facts``,
+    a user's too. Experts demonstrate on its training suite and every arm is evaluated on both its suites."""
     arms: list[ArmConfig | str] = field(default_factory=lambda: ["informed", "blindfolded"])
     """Demonstration conditions to compare: short forms or ``{name: ..., expert: ..., blindfold: {type: ...}}``
     mappings (see the module docstring)."""
@@ -122,7 +114,10 @@ class ExperimentConfig:
     """--launcher=ray settings (address, resources per job, retries)."""
 
     def __post_init__(self) -> None:
-        self.env_config = make_env_config({k: getattr(self, k) for k in ("game", *ENV_SETTINGS)})  # its own checks
+        # The env config checked its own fields when draccus built it; here only that it is a game.
+        if not isinstance(getattr(self.env, "facts", None), GameFacts):
+            raise ValueError(f"--env.type={self.env.type!r} is not a game the experiment can run; choose one of "
+                             f"{game_env_types()}")
         facts = self.facts
         self.arm_specs = [parse_arm(a, facts) if isinstance(a, str) else a for a in self.arms]
         experts = ExpertConfig.get_known_choices()
@@ -150,7 +145,7 @@ class ExperimentConfig:
             if name not in BASELINES:
                 raise ValueError(f"baseline {name!r} is not valid; choose from {list(BASELINES)}")
             if name not in facts.baselines:
-                raise ValueError(f"baseline {name!r} does not fit {self.game}; choose from {list(facts.baselines)}")
+                raise ValueError(f"baseline {name!r} does not fit {facts.name}; choose from {list(facts.baselines)}")
         if self.eval_loop not in EVAL_LOOPS:
             raise ValueError(f"eval_loop={self.eval_loop!r} is not valid; choose one of {list(EVAL_LOOPS)}")
         if self.parallel < 1:
@@ -171,7 +166,7 @@ class ExperimentConfig:
     @property
     def facts(self) -> GameFacts:
         """What the experiment knows about its game: its env config's ``facts``."""
-        return self.env_config.facts
+        return self.env.facts
 
     @property
     def suites(self) -> tuple[str, str]:
@@ -179,18 +174,48 @@ class ExperimentConfig:
         return self.facts.suites
 
 
-# The experiment's env settings (its field -> the env config's field); each goes to a game whose env config has
-# that field. The env config's own __post_init__ checks them.
-ENV_SETTINGS = {"distribution_mode": "distribution_mode", "train_levels": "train_levels",
-                "unseen_levels": "unseen_levels", "train_shapes": "train_shapes", "unseen_shapes": "unseen_shapes",
-                "image_size": "image_size", "peg_max_steps": "max_steps"}
+def env_from_config(config: Mapping[str, Any]) -> EnvConfig:
+    """The env config of a saved experiment config (``config.json``, ``results.json``'s ``config``)."""
+    env = dict(upgrade_config(config)["env"])
+    cls = EnvConfig.get_choice_class(env.pop("type"))
+    derived = ("features", "features_map")  # follow from the other fields (peg's from image_size and obs_type)
+    return cls(**{f.name: env[f.name] for f in fields(cls) if f.init and f.name in env and f.name not in derived})
 
 
-def make_env_config(settings: Mapping[str, Any]) -> Any:
-    """The LeRobot env config an experiment's settings (an ``ExperimentConfig``, draccus-encoded) stand for."""
-    cls = env_class(settings["game"])
+# The env settings of experiment configs written before the env was nested (its field -> the env config's field).
+LEGACY_ENV_FIELDS = {"distribution_mode": "distribution_mode", "train_levels": "train_levels",
+                     "unseen_levels": "unseen_levels", "train_shapes": "train_shapes",
+                     "unseen_shapes": "unseen_shapes", "image_size": "image_size", "peg_max_steps": "max_steps"}
+
+
+def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
+    """A saved experiment config in today's form: one written before the env was nested (``game`` and the
+    mirrored fields above) gets the ``env`` those stood for, with every other env field at its default as it
+    was then, so old experiment folders resume and report (``resume.check_resume``, ``Results.from_json``)."""
+    if "game" not in config:
+        return dict(config)
+    cls = env_class(config["game"])
     names = {f.name for f in fields(cls)}
-    return cls(**{theirs: settings[ours] for ours, theirs in ENV_SETTINGS.items() if theirs in names})
+    env = cls(**{theirs: config[ours] for ours, theirs in LEGACY_ENV_FIELDS.items()
+                 if theirs in names and ours in config})
+    new = {k: v for k, v in config.items() if k != "game" and k not in LEGACY_ENV_FIELDS}
+    return {**new, "env": encode_env(env)}
+
+
+def encode_env(env: EnvConfig) -> dict[str, Any]:
+    """An env config as plain JSON: its type and settings (its features follow from them)."""
+    derived = ("features", "features_map")
+    return {"type": env.type, **{k: v for k, v in draccus.encode(env).items() if k not in derived}}
+
+
+def encode_config(cfg: ExperimentConfig) -> dict[str, Any]:
+    """An experiment config as plain JSON (``config.json``, the resume check, ``results.json``)."""
+    return {**draccus.encode(cfg), "env": encode_env(cfg.env)}
+
+
+def game_env_types() -> list[str]:
+    """The ``--env.type`` names of the registered env configs the experiment can run."""
+    return sorted(EnvConfig.get_choice_name(cls) for cls in game_envs().values())
 
 
 def epochs_to_steps(epochs: float, samples: int, batch_size: int) -> int:
@@ -221,8 +246,11 @@ def _peg_split(k: int) -> list[str]:
     """peg-k<k>: train on the first k of the paper's five training shapes, test on the other shapes."""
     from lerobot_blindfold.peg.shapes import TRAIN_SHAPES
 
-    return [f"--train_shapes={','.join(TRAIN_SHAPES[:k])}", "--unseen_shapes=rest"]
+    return [f"--env.train_shapes={','.join(TRAIN_SHAPES[:k])}", "--env.unseen_shapes=rest"]
 
+
+# Maze on levels 0:100, tested on levels from 1000 on: the CPU presets' split.
+MAZE_100 = ["--env.type=blindfold_maze", "--env.train_levels=0:100", "--env.unseen_levels=1000:max"]
 
 # The network and learning rate of the 2-CPU-core procgen presets: a small IMPALA on frames average-pooled to
 # 32 px (3x faster steps; maze's walls, mouse and cheese and heist's keys and locks stay visible), LayerNorm
@@ -240,7 +268,7 @@ SMALL_POLICY = ["--policy.history=8", "--policy.hidden_dim=128", "--policy.impal
 # 1024 over a ResNet-10 of both wrist cameras and an MLP of the state, Gaussian head): a GPU job. The paper's
 # batch of 1024 is of single transitions; ours are 32-step windows, so 64 of them hold 2048 transitions.
 PEG_PAPER = [
-    "--game=peg", "--arms=[informed,blindfolded]", "--episodes_per_level=400", "--seeds=[0,1,2]",
+    "--env.type=blindfold_peg", "--arms=[informed,blindfolded]", "--episodes_per_level=400", "--seeds=[0,1,2]",
     "--steps=20000", "--eval_points=5", "--batch_size=64", "--policy.history=32", "--policy.hidden_dim=1024",
     "--policy.optimizer_lr=3e-4", "--eval_episodes=24", "--eval_batch_size=24", "--policy.device=cuda",
     "--num_workers=8",
@@ -254,7 +282,7 @@ PRESETS: dict[str, list[str]] = {
     # demonstrations are 3x longer), so neither is left at its action prior. Two checkpoints (2 and 4 epochs):
     # with 4 every run still selected its last one, and the evaluations cost ~1.5 minutes of the 15.
     "maze-quick": [
-        "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
+        *MAZE_100, "--arms=[informed,blindfolded]",
         "--episodes_per_level=4", "--seeds=[0,1,2]", "--epochs=4", "--eval_points=2", "--batch_size=16",
         *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
@@ -262,7 +290,7 @@ PRESETS: dict[str, list[str]] = {
     # training-level score is 10/10 or has not improved for 2 checkpoints. Measured: 21 minutes on 2 cores, both
     # clones competent (informed 9.63, blindfolded 9.40 on training levels; README).
     "maze-cpu": [
-        "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
+        *MAZE_100, "--arms=[informed,blindfolded]",
         "--episodes_per_level=4", "--seeds=[0,1,2,3,4]", "--epochs=6", "--eval_points=5", "--stop_patience=2",
         "--batch_size=16", *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
@@ -271,13 +299,15 @@ PRESETS: dict[str, list[str]] = {
     # is 6); a probe of 8 epochs on its training levels only (seeds 0, 1: 4.2 / 4.8 at 4 epochs, 5.5 / 6.8 at 6,
     # 6.7 / 7.0 at 8; README) set 8.
     "heist-cpu": [
-        "--game=heist", "--train_levels=0:100", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
+        "--env.type=blindfold_heist", "--env.train_levels=0:100", "--env.unseen_levels=1000:max",
+        "--arms=[informed,blindfolded]",
         "--episodes_per_level=3", "--seeds=[0,1,2,3,4]", "--epochs=8", "--eval_points=4", "--batch_size=16",
         *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
     # A few minutes: the end-to-end test's preset.
     "maze-tiny": [
-        "--game=maze", "--train_levels=0:12", "--unseen_levels=1000:max", "--arms=[informed,blindfolded]",
+        "--env.type=blindfold_maze", "--env.train_levels=0:12", "--env.unseen_levels=1000:max",
+        "--arms=[informed,blindfolded]",
         "--episodes_per_level=2", "--seeds=[0,1]", "--steps=30", "--eval_points=2", "--batch_size=4",
         "--policy.history=4", "--policy.hidden_dim=16", "--policy.impala_channels=[4,8,8]",
         "--policy.optimizer_lr=1e-3", "--eval_episodes=6", "--eval_batch_size=6",
@@ -285,20 +315,22 @@ PRESETS: dict[str, list[str]] = {
     # The paper's protocol (200 levels, 20 demonstrations per level, 10 seeds, its hyperparameters, 40 epochs as
     # its Table 8): a GPU job.
     "maze-paper": [
-        "--game=maze", "--train_levels=0:200", "--unseen_levels=250:max", "--arms=[informed,blindfolded]",
+        "--env.type=blindfold_maze", "--env.train_levels=0:200", "--env.unseen_levels=250:max",
+        "--arms=[informed,blindfolded]",
         "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--epochs=40", "--eval_points=10",
         "--batch_size=256", "--policy.history=32", "--policy.hidden_dim=1024", "--policy.optimizer_lr=1e-5",
         "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
     ],
     "heist-paper": [
-        "--game=heist", "--train_levels=0:200", "--unseen_levels=250:max", "--arms=[informed,blindfolded]",
+        "--env.type=blindfold_heist", "--env.train_levels=0:200", "--env.unseen_levels=250:max",
+        "--arms=[informed,blindfolded]",
         "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--epochs=40", "--eval_points=10",
         "--batch_size=128", "--policy.history=32", "--policy.hidden_dim=1024", "--policy.optimizer_lr=1e-5",
         "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
     ],
     # 100 levels with the BC-ext arm (paper Table 8).
     "maze-100": [
-        "--game=maze", "--train_levels=0:100", "--unseen_levels=250:max",
+        "--env.type=blindfold_maze", "--env.train_levels=0:100", "--env.unseen_levels=250:max",
         "--arms=[informed,informed-ext,blindfolded]", "--episodes_per_level=20", "--seeds=[0,1,2,3,4]",
         "--epochs=40", "--eval_points=8", "--batch_size=256", "--policy.history=32", "--policy.hidden_dim=1024",
         "--policy.optimizer_lr=1e-5", "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
@@ -307,7 +339,7 @@ PRESETS: dict[str, list[str]] = {
     **{f"peg-k{k}": [*PEG_PAPER, *_peg_split(k)] for k in (2, 3, 4, 5)},
     # Peg noise study (paper Table 2): train square, star; test plus, ellipse; 400 demonstrations per P level.
     "peg-noise": [
-        *PEG_PAPER, "--train_shapes=square,star", "--unseen_shapes=plus,ellipse",
+        *PEG_PAPER, "--env.train_shapes=square,star", "--env.unseen_shapes=plus,ellipse",
         "--arms=[informed,noise@100,noise@170,noise@200]", "--episodes_per_level=200",
     ],
     # Peg on 2 CPU cores: train hexagon and star (peg-k2's split), the paper's 400 demonstrations per shape, SERL's
@@ -316,14 +348,16 @@ PRESETS: dict[str, list[str]] = {
     # yaw command is bimodal), lr halved at 3k and 4.5k steps (constant lr left checkpoints swinging 6% -> 59% ->
     # 6% on the training shapes), 16 attempts per shape and checkpoint. Chosen on training-shape probes (README).
     "peg-cpu": [
-        "--game=peg", *_peg_split(2), "--image_size=64", "--peg_max_steps=150", "--arms=[informed,blindfolded]",
+        "--env.type=blindfold_peg", *_peg_split(2), "--env.image_size=64", "--env.max_steps=150",
+        "--arms=[informed,blindfolded]",
         "--episodes_per_level=400", "--seeds=[0,1,2,3,4]", "--steps=6000", "--eval_points=3", "--batch_size=16",
         *SMALL_POLICY, "--policy.action_head=gmm", "--policy.image_downsample=2",
         "--policy.lr_decay_steps=[3000,4500]", "--eval_episodes=16", "--eval_batch_size=32",
     ],
     # A few minutes on a CPU: the peg end-to-end test's preset (small images, short episodes, few steps).
     "peg-tiny": [
-        "--game=peg", "--train_shapes=square", "--unseen_shapes=circle", "--image_size=64",
+        "--env.type=blindfold_peg", "--env.train_shapes=square", "--env.unseen_shapes=circle",
+        "--env.image_size=64",
         "--policy.image_encoder=resnet10", "--policy.freeze_image_encoder=true", "--policy.action_head=gmm",
         "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]",
         "--steps=6", "--eval_points=1", "--batch_size=2", "--policy.history=4", "--policy.hidden_dim=16",
@@ -332,7 +366,7 @@ PRESETS: dict[str, list[str]] = {
     # Beyond the paper: blindfold strength from none (a disc wider than the frame) to very small, with
     # maze-quick's settings per arm (about 45 minutes on 2 CPU cores).
     "sweep-radius": [
-        "--game=maze", "--train_levels=0:100", "--unseen_levels=1000:max",
+        *MAZE_100,
         "--arms=[informed,blindfolded@1.5,blindfolded@0.35,blindfolded@0.25,blindfolded@0.125,blindfolded@0.08]",
         "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=300", "--eval_points=2", "--batch_size=16",
         *SMALL_POLICY, "--eval_episodes=60", "--eval_batch_size=60",

@@ -11,7 +11,7 @@ from typing import Any
 import draccus
 import numpy as np
 
-from lerobot_blindfold.experiments.config import ExperimentConfig, make_env_config, samples_per_epoch
+from lerobot_blindfold.experiments.config import ExperimentConfig, encode_config, env_from_config, samples_per_epoch
 from lerobot_blindfold.experiments.results import (
     ArmResult,
     BaselineResult,
@@ -87,7 +87,7 @@ def write_report(
             c = compare(base[best].episode_successes[unseen], data.final_episode_successes[unseen], kind.per_success)
             c.above = bool(c.diff > 0 and c.p_value < 0.05)
             versus_baseline[f"{name} - {best}"] = c
-    results = Results(preset=cfg.preset, output_dir=str(out), config=draccus.encode(cfg), suites=list(suites),
+    results = Results(preset=cfg.preset, output_dir=str(out), config=encode_config(cfg), suites=list(suites),
                       score=kind, arms=arms, baselines=base, best_baseline=best, unseen_comparisons=comparisons,
                       unseen_vs_best_baseline=versus_baseline, timings_s=timings)
     (out / "results.json").write_text(json.dumps(results.to_json(), indent=1))
@@ -200,7 +200,7 @@ def plot_training(results: Results, path: Path) -> None:
 
 def markdown(results: Results) -> str:
     cfg, (train, unseen), kind = results.config, results.suites, results.score
-    env = make_env_config(cfg)
+    env = env_from_config(cfg)
     facts = env.facts
     title = f"## {results.preset}: {env.suites_text()}"
     what = (f"Score = {facts.score_text} {_training(cfg)}, mean ± std over {len(cfg['seeds'])} seeds, "
@@ -302,7 +302,7 @@ def plot_exploration(results: Results, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     names = list(results.arms)
-    coverage, entropy = make_env_config(results.config).facts.exploration_labels
+    coverage, entropy = env_from_config(results.config).facts.exploration_labels
     keys = [("steps", "steps per demonstration"), ("coverage", coverage), ("entropy", entropy)]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     for ax, (key, title) in zip(axes, keys, strict=True):

@@ -9,6 +9,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from lerobot_blindfold.experiments.config import upgrade_config
+
 # Settings a rerun on the same output folder may change: they add stages or change how jobs run, never what a
 # cached stage holds (steps/epochs may grow: runs continue). Every other field must match the folder's config.json.
 RESUMABLE_FIELDS = {"preset", "output_dir", "parallel", "launcher", "ray", "train_launcher", "processes_per_run",
@@ -51,7 +53,7 @@ def check_resume(out: Path, config: dict[str, Any]) -> None:
     """Everything cached in the output folder was made with its config.json: refuse a rerun whose settings
     would change what a cached stage holds, naming the field; seeds, arms, baselines and launchers may change
     (new stages are made, old ones reused), and more --steps continues every run from its last checkpoint.
-    `config`: the rerun's config, draccus-encoded.
+    `config`: the rerun's config, as ``config.encode_config`` writes it.
     Also refused, naming the file: a cached JSON that does not parse (the resume would stop on it later), and
     a link that leads out of the folder (a resume writes only inside its --output_dir)."""
     path = out / "config.json"
@@ -73,7 +75,8 @@ def check_resume(out: Path, config: dict[str, Any]) -> None:
         except (UnicodeDecodeError, json.JSONDecodeError) as err:
             raise ValueError(f"cannot resume {out}: {cache.relative_to(out)} is not valid JSON ({err}); "
                              "delete it to redo that stage") from None
-    old, new = flat(json.loads(path.read_text())), flat(config)
+    # A config.json written before the env was nested (--game, --train_levels) compares as the env it stood for.
+    old, new = flat(upgrade_config(json.loads(path.read_text()))), flat(config)
     for key in sorted(set(old) | set(new)):
         if key.split(".")[0] not in RESUMABLE_FIELDS and old.get(key) != new.get(key):
             raise ValueError(

@@ -26,14 +26,20 @@ from pathlib import Path
 from typing import Any
 
 import draccus
+from lerobot.envs.configs import EnvConfig
 
 from lerobot_blindfold.blindfolds.config import BlindfoldConfig
+from lerobot_blindfold.envs.configs import env_class
 from lerobot_blindfold.envs.facts import ScoreKind
 from lerobot_blindfold.experiments.config import (
+    LEGACY_ENV_FIELDS,
     PRESETS,
     ArmConfig,
     ExperimentConfig,
+    encode_config,
+    encode_env,
     epochs_to_steps,
+    game_env_types,
     parse_arm,
     samples_per_epoch,
 )
@@ -54,16 +60,21 @@ BASE_FLAGS = ["--policy.device=cpu", "--policy.push_to_hub=false"]
 
 
 def parse_args(argv: list[str]) -> ExperimentConfig:
-    """``--preset=NAME`` expands to that preset's flags; the user's flags follow and override them."""
+    """``--preset=NAME`` expands to that preset's flags; the user's flags follow and override them. A ``--env.type``
+    other than the preset's starts that env from its own defaults: the preset's ``--env.*`` flags are dropped."""
     preset = "maze-quick"
     for arg in argv:
         if arg.startswith("--preset="):
             preset = arg.split("=", 1)[1]
+        _refuse_legacy_flag(arg)
     if preset not in PRESETS:
         raise SystemExit(f"error: --preset={preset!r} is not valid; choose one of {sorted(PRESETS)}")
     flags = PRESETS[preset]
     if any(a.startswith("--steps=") for a in argv) and not any(a.startswith("--epochs=") for a in argv):
         flags = [f for f in flags if not f.startswith("--epochs=")]  # the user's --steps beats the preset's epochs
+    env_type = [a for a in argv if a.startswith("--env.type=")]
+    if env_type and env_type[-1] not in flags:  # another env: the preset's settings were for its own
+        flags = [f for f in flags if not f.startswith("--env.")]
     try:
         return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *BASE_FLAGS, *flags, *argv])
     except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
@@ -73,6 +84,23 @@ def parse_args(argv: list[str]) -> ExperimentConfig:
         if cause is not None:
             raise SystemExit(f"error: {cause}") from None
         raise
+
+
+def _refuse_legacy_flag(arg: str) -> None:
+    """The experiment's env flags before it took LeRobot's ``--env.*`` (``--game``, ``--train_levels``, ...): a
+    one-line error naming the flag to write instead."""
+    name, _, value = arg.removeprefix("--").partition("=")
+    if name == "game":
+        try:
+            new = f"--env.type={EnvConfig.get_choice_name(env_class(value))}"
+        except ValueError:
+            new = f"--env.type=<one of {game_env_types()}>"
+    elif name in LEGACY_ENV_FIELDS:
+        new = f"--env.{LEGACY_ENV_FIELDS[name]}={value}"
+    else:
+        return
+    raise SystemExit(f"error: --{name}={value} is now {new} (the experiment takes its env as LeRobot does: "
+                     "--env.type=..., --env.<field>=...)")
 
 
 class Experiment:
@@ -85,10 +113,6 @@ class Experiment:
         self.timings: dict[str, float] = {}
 
     # -- 1. demonstrations --------------------------------------------------------------------------
-    def env_config(self) -> Any:
-        """The LeRobot env config the experiment records on and evaluates with (built and checked by its config)."""
-        return self.cfg.env_config
-
     def dataset_dir(self, arm: ArmConfig) -> Path:
         return self.out / "data" / arm.name.replace("@", "_n" if arm.noise is not None else "_r")
 
@@ -101,7 +125,7 @@ class Experiment:
         blindfold = self.blindfold(arm)
         expert = ExpertConfig.get_choice_class(arm.expert)()
         cfg = RecordConfig(
-            env=self.env_config(), expert=expert, blindfold=blindfold,
+            env=self.cfg.env, expert=expert, blindfold=blindfold,
             dataset=RecordDatasetConfig(repo_id=f"local/{root.name}", root=str(root),
                                         episodes_per_level=episodes_per_level, video=self.cfg.video),
             keep_failed=self.cfg.keep_failed, resume=root.exists(), seed=0,
@@ -192,11 +216,11 @@ class Experiment:
         missing ones in one single-threaded process (lerobot-eval's pieces; see ``experiments.evaluate``)."""
         todo = [(what, cache) for what, cache in items if not cache.exists()]
         if todo:
-            c, env = self.cfg, self.env_config()
+            c, env = self.cfg, self.cfg.env
             cmd = [
                 sys.executable, "-m", "lerobot_blindfold.experiments.evaluate",
                 *[str(x) for pair in todo for x in pair],
-                f"--env-json={json.dumps(env_fields(env))}",
+                f"--env-json={json.dumps(encode_env(env))}",
                 f"--env-module={type(env).__module__}",  # registers a user's env config there too
                 f"--episodes={c.eval_episodes}", f"--batch-size={c.eval_batch_size}", f"--seed={c.eval_seed}",
                 f"--device={c.policy.device}", f"--loop={c.eval_loop}",
@@ -270,11 +294,11 @@ class Experiment:
                          flag="--output_dir"):
             self.check_resume()
             self.timings = AccumulatedTimings(earlier_timings(self.out / "results.json"))
-            (self.out / "config.json").write_text(json.dumps(draccus.encode(self.cfg), indent=1))
+            (self.out / "config.json").write_text(json.dumps(encode_config(self.cfg), indent=1))
             return self._run()
 
     def check_resume(self) -> None:
-        check_resume(self.out, draccus.encode(self.cfg))
+        check_resume(self.out, encode_config(self.cfg))
 
     def _run(self) -> dict[str, Any]:
         from tqdm import tqdm
@@ -362,12 +386,6 @@ def training_cost(cfg: ExperimentConfig, arm: str, seed: int, dataset: Path) -> 
 
 def baseline_job(cfg: ExperimentConfig, kind: str) -> dict[int, Any]:
     return Experiment(cfg).baseline_job(kind)
-
-
-def env_fields(env: Any) -> dict[str, Any]:
-    """An env config as plain JSON (its type and settings; the features follow from them)."""
-    fields = {k: v for k, v in draccus.encode(env).items() if k not in ("features", "features_map")}
-    return {"type": env.type, **fields}
 
 
 def _child_env() -> dict[str, str]:
