@@ -53,7 +53,7 @@ def record(root: Path, game: str, tiny: bool) -> Path:
 
 
 def settings(tiny: bool) -> dict[str, dict[str, Any]]:
-    """The presets' training shapes (config.PRESETS), or tiny stand-ins with the same code path."""
+    """The presets' training shapes (presets.PRESETS), or tiny stand-ins with the same code path."""
     if tiny:
         return {"maze-paper": dict(batch=4, history=4, hidden=16, impala=[4, 8, 8]),
                 "peg-k2": dict(batch=2, history=4, hidden=16, impala=None)}
@@ -133,7 +133,7 @@ def eval_rate(checkpoint: Path, device: str, episodes: int) -> float:
 
 
 def project(preset: str, frames_per_s: float, eval_fps: float, mem_gb: float, gpu_gb: float) -> dict[str, Any]:
-    """Wall time of a preset as config.PRESETS has it, at the measured training frames/s (windows x history) and
+    """Wall time of a preset as presets.PRESETS has it, at the measured training frames/s (windows x history) and
     evaluation frames/s, one run at a time."""
     from lerobot_blindfold.experiments.run import epochs_to_steps, parse_args
 

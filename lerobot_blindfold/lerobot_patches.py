@@ -163,6 +163,15 @@ def _raised_here(err: BaseException) -> bool:
     return last is not None and "lerobot_blindfold" in last.tb_frame.f_code.co_filename
 
 
+def config_error(err: BaseException) -> BaseException:
+    """The error behind one draccus raised: the first ValueError down its ``__cause__`` chain (a config's own check,
+    which draccus wraps once per nesting level under a message of its own), else the innermost cause."""
+    cause = err
+    while cause.__cause__ is not None and not isinstance(cause, ValueError):
+        cause = cause.__cause__
+    return cause
+
+
 def _plugin_errors() -> None:
     import draccus
     from draccus.utils import DecodingError, ParsingError

@@ -16,6 +16,7 @@ from draccus.parsers.decoding import decode_dataclass
 
 from lerobot_blindfold.blindfolds.config import BlindfoldConfig, NoBlindfoldConfig
 from lerobot_blindfold.envs.facts import GameFacts
+from lerobot_blindfold.lerobot_patches import config_error
 
 
 @dataclass
@@ -101,10 +102,7 @@ def _decode_arm(raw: Any, path: tuple[str, ...] = ()) -> ArmConfig | str:
     try:
         return decode_dataclass(ArmConfig, dict(raw), path)
     except Exception as err:  # noqa: BLE001  (draccus wraps the blindfold's own ValueError)
-        cause = err
-        while cause.__cause__ is not None and not isinstance(cause, ValueError):
-            cause = cause.__cause__
-        raise ValueError(f"arm {raw.get('name')!r}: {cause}") from None
+        raise ValueError(f"arm {raw.get('name')!r}: {config_error(err)}") from None
 
 
 draccus.decode.register(ArmConfig | str, _decode_arm)

@@ -1,5 +1,5 @@
 """The experiment's settings (``--<field>=...``; the game's as LeRobot's ``--env.type=... --env.<field>=...``, the
-policy's as ``--policy.<field>=...``) and its named presets (``--preset=NAME``).
+policy's as ``--policy.<field>=...``); its named presets are in ``presets.py``.
 
 An experiment compares *arms*: demonstration datasets recorded by one expert under one blindfold, each
 cloned by ``blindfolded_bc`` with identical training settings on several seeds, and evaluated on training
@@ -48,7 +48,7 @@ from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc impo
 @dataclass
 class ExperimentConfig:
     preset: str = "maze-quick"
-    """Named settings to start from (see PRESETS); any other flag overrides them."""
+    """Named settings to start from (``presets.PRESETS``); any other flag overrides them."""
     output_dir: str | None = None
     """Where everything goes (default outputs/experiments/<preset>); re-running resumes from it."""
     env: EnvConfig = field(default_factory=lambda: BlindfoldMazeEnv(train_levels="0:100", unseen_levels="1000:max"))
@@ -240,135 +240,3 @@ def samples_per_epoch(dataset: Path, policy: BlindfoldedBCConfig) -> int:
 BASELINES = ("random", "random-moves")
 EVAL_LOOPS = ("compact", "lerobot")
 TRAIN_LAUNCHERS = ("lerobot", "accelerate")
-
-
-def _peg_split(k: int) -> list[str]:
-    """peg-k<k>: train on the first k of the paper's five training shapes, test on the other shapes."""
-    from lerobot_blindfold.peg.shapes import TRAIN_SHAPES
-
-    return [f"--env.train_shapes={','.join(TRAIN_SHAPES[:k])}", "--env.unseen_shapes=rest"]
-
-
-# Maze on levels 0:100, tested on levels from 1000 on: the CPU presets' split.
-MAZE_100 = ["--env.type=blindfold_maze", "--env.train_levels=0:100", "--env.unseen_levels=1000:max"]
-
-# The network and learning rate of the 2-CPU-core procgen presets: a small IMPALA on frames average-pooled to
-# 32 px (3x faster steps; maze's walls, mouse and cheese and heist's keys and locks stay visible), LayerNorm
-# before a GRU of 256 (without it the blindfolded clone's loss sat at its action prior, ln 4, for 2200 steps;
-# with it the prior is left by ~600), 8-step windows (as fast as episode chunks and not worse: README).
-CPU_POLICY = ["--policy.history=8", "--policy.hidden_dim=256", "--policy.impala_channels=[8,16,16]",
-              "--policy.optimizer_lr=1e-3", "--policy.feature_norm=true", "--policy.image_downsample=2",
-              "--policy.train_memory=window"]
-# The earlier CPU network (GRU of 128 on full 64 px frames, no LayerNorm): peg-cpu and sweep-radius were measured
-# with it (README) and keep it.
-SMALL_POLICY = ["--policy.history=8", "--policy.hidden_dim=128", "--policy.impala_channels=[8,16,16]",
-                "--policy.optimizer_lr=1e-3"]
-
-# The paper's peg protocol (400 demonstrations per training shape and expert, 24 attempts per shape, a GRU of
-# 1024 over a ResNet-10 of both wrist cameras and an MLP of the state, Gaussian head): a GPU job. The paper's
-# batch of 1024 is of single transitions; ours are 32-step windows, so 64 of them hold 2048 transitions.
-PEG_PAPER = [
-    "--env.type=blindfold_peg", "--arms=[informed,blindfolded]", "--episodes_per_level=400", "--seeds=[0,1,2]",
-    "--steps=20000", "--eval_points=5", "--batch_size=64", "--policy.history=32", "--policy.hidden_dim=1024",
-    "--policy.optimizer_lr=3e-4", "--eval_episodes=24", "--eval_batch_size=24", "--policy.device=cuda",
-    "--num_workers=8",
-]
-
-
-# Each preset is the list of flags it stands for; flags given on the command line come after and win.
-PRESETS: dict[str, list[str]] = {
-    # The README default: 2 CPU cores, <= 15 minutes after the set-up; both clones competent on their training
-    # levels. Each arm trains 4 epochs of its own data (informed ~1400 steps, blindfolded ~4300: its
-    # demonstrations are 3x longer), so neither is left at its action prior. Two checkpoints (2 and 4 epochs):
-    # with 4 every run still selected its last one, and the evaluations cost ~1.5 minutes of the 15.
-    "maze-quick": [
-        *MAZE_100, "--arms=[informed,blindfolded]",
-        "--episodes_per_level=4", "--seeds=[0,1,2]", "--epochs=4", "--eval_points=2", "--batch_size=16",
-        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
-    ],
-    # maze-quick's data and network with 5 seeds, 6 epochs per arm and 5 checkpoints; a run stops once its
-    # training-level score is 10/10 or has not improved for 2 checkpoints. Measured: 21 minutes on 2 cores, both
-    # clones competent (informed 9.63, blindfolded 9.40 on training levels; README).
-    "maze-cpu": [
-        *MAZE_100, "--arms=[informed,blindfolded]",
-        "--episodes_per_level=4", "--seeds=[0,1,2,3,4]", "--epochs=6", "--eval_points=5", "--stop_patience=2",
-        "--batch_size=16", *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
-    ],
-    # Heist on 2 CPU cores: 3 demonstrations on each of 100 levels (informed ~32 steps each, blindfolded ~70),
-    # 8 epochs per arm, 5 seeds. At 4 epochs the blindfolded clone was not competent (5.9 on 3 seeds; the figure
-    # is 6); a probe of 8 epochs on its training levels only (seeds 0, 1: 4.2 / 4.8 at 4 epochs, 5.5 / 6.8 at 6,
-    # 6.7 / 7.0 at 8; README) set 8.
-    "heist-cpu": [
-        "--env.type=blindfold_heist", "--env.train_levels=0:100", "--env.unseen_levels=1000:max",
-        "--arms=[informed,blindfolded]",
-        "--episodes_per_level=3", "--seeds=[0,1,2,3,4]", "--epochs=8", "--eval_points=4", "--batch_size=16",
-        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
-    ],
-    # A few minutes: the end-to-end test's preset.
-    "maze-tiny": [
-        "--env.type=blindfold_maze", "--env.train_levels=0:12", "--env.unseen_levels=1000:max",
-        "--arms=[informed,blindfolded]",
-        "--episodes_per_level=2", "--seeds=[0,1]", "--steps=30", "--eval_points=2", "--batch_size=4",
-        "--policy.history=4", "--policy.hidden_dim=16", "--policy.impala_channels=[4,8,8]",
-        "--policy.optimizer_lr=1e-3", "--eval_episodes=6", "--eval_batch_size=6",
-    ],
-    # The paper's protocol (200 levels, 20 demonstrations per level, 10 seeds, its hyperparameters, 40 epochs as
-    # its Table 8): a GPU job.
-    "maze-paper": [
-        "--env.type=blindfold_maze", "--env.train_levels=0:200", "--env.unseen_levels=250:max",
-        "--arms=[informed,blindfolded]",
-        "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--epochs=40", "--eval_points=10",
-        "--batch_size=256", "--policy.history=32", "--policy.hidden_dim=1024", "--policy.optimizer_lr=1e-5",
-        "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
-    ],
-    "heist-paper": [
-        "--env.type=blindfold_heist", "--env.train_levels=0:200", "--env.unseen_levels=250:max",
-        "--arms=[informed,blindfolded]",
-        "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--epochs=40", "--eval_points=10",
-        "--batch_size=128", "--policy.history=32", "--policy.hidden_dim=1024", "--policy.optimizer_lr=1e-5",
-        "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
-    ],
-    # 100 levels with the BC-ext arm (paper Table 8).
-    "maze-100": [
-        "--env.type=blindfold_maze", "--env.train_levels=0:100", "--env.unseen_levels=250:max",
-        "--arms=[informed,informed-ext,blindfolded]", "--episodes_per_level=20", "--seeds=[0,1,2,3,4]",
-        "--epochs=40", "--eval_points=8", "--batch_size=256", "--policy.history=32", "--policy.hidden_dim=1024",
-        "--policy.optimizer_lr=1e-5", "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
-    ],
-    # Peg: train on k shapes, test on the rest (paper Figs. 6 and 8).
-    **{f"peg-k{k}": [*PEG_PAPER, *_peg_split(k)] for k in (2, 3, 4, 5)},
-    # Peg noise study (paper Table 2): train square, star; test plus, ellipse; 400 demonstrations per P level.
-    "peg-noise": [
-        *PEG_PAPER, "--env.train_shapes=square,star", "--env.unseen_shapes=plus,ellipse",
-        "--arms=[informed,noise@100,noise@170,noise@200]", "--episodes_per_level=200",
-    ],
-    # Peg on 2 CPU cores: train hexagon and star (peg-k2's split), the paper's 400 demonstrations per shape, SERL's
-    # short episodes (150 steps: the experts need 20-90), 64 px cameras pooled to 32 px into an IMPALA trained end
-    # to end (no ImageNet trunk offline; a frozen random ResNet-10 never inserted the star), the mixture head (the
-    # yaw command is bimodal), lr halved at 3k and 4.5k steps (constant lr left checkpoints swinging 6% -> 59% ->
-    # 6% on the training shapes), 16 attempts per shape and checkpoint. Chosen on training-shape probes (README).
-    "peg-cpu": [
-        "--env.type=blindfold_peg", *_peg_split(2), "--env.image_size=64", "--env.max_steps=150",
-        "--arms=[informed,blindfolded]",
-        "--episodes_per_level=400", "--seeds=[0,1,2,3,4]", "--steps=6000", "--eval_points=3", "--batch_size=16",
-        *SMALL_POLICY, "--policy.action_head=gmm", "--policy.image_downsample=2",
-        "--policy.lr_decay_steps=[3000,4500]", "--eval_episodes=16", "--eval_batch_size=32",
-    ],
-    # A few minutes on a CPU: the peg end-to-end test's preset (small images, short episodes, few steps).
-    "peg-tiny": [
-        "--env.type=blindfold_peg", "--env.train_shapes=square", "--env.unseen_shapes=circle",
-        "--env.image_size=64",
-        "--policy.image_encoder=resnet10", "--policy.freeze_image_encoder=true", "--policy.action_head=gmm",
-        "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]",
-        "--steps=6", "--eval_points=1", "--batch_size=2", "--policy.history=4", "--policy.hidden_dim=16",
-        "--policy.optimizer_lr=1e-3", "--eval_episodes=2", "--eval_batch_size=2",
-    ],
-    # Beyond the paper: blindfold strength from none (a disc wider than the frame) to very small, with
-    # maze-quick's settings per arm (about 45 minutes on 2 CPU cores).
-    "sweep-radius": [
-        *MAZE_100,
-        "--arms=[informed,blindfolded@1.5,blindfolded@0.35,blindfolded@0.25,blindfolded@0.125,blindfolded@0.08]",
-        "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=300", "--eval_points=2", "--batch_size=16",
-        *SMALL_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
-    ],
-}

@@ -26,24 +26,20 @@ from pathlib import Path
 from typing import Any
 
 import draccus
-from lerobot.envs.configs import EnvConfig
 
 from lerobot_blindfold.blindfolds.config import BlindfoldConfig
-from lerobot_blindfold.envs.configs import env_class
 from lerobot_blindfold.envs.facts import ScoreKind
 from lerobot_blindfold.experiments.config import (
-    LEGACY_ENV_FIELDS,
-    PRESETS,
     ArmConfig,
     ExperimentConfig,
     encode_config,
     encode_env,
     epochs_to_steps,
-    game_env_types,
     parse_arm,
     samples_per_epoch,
 )
 from lerobot_blindfold.experiments.launch import Job, child_preexec, run_jobs
+from lerobot_blindfold.experiments.presets import parse_args
 from lerobot_blindfold.experiments.resume import AccumulatedTimings, check_resume, earlier_timings
 from lerobot_blindfold.experts.config import ExpertConfig
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
@@ -51,56 +47,6 @@ from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock, os_e
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
 
 log = logging.getLogger("lerobot_blindfold.experiment")
-
-
-# Before any preset: the experiment trains on the CPU unless told otherwise, and never pushes to the Hub.
-# (draccus rebuilds the nested policy from its class defaults once any --policy.* flag is given, so these are
-# flags rather than the field's default.)
-BASE_FLAGS = ["--policy.device=cpu", "--policy.push_to_hub=false"]
-
-
-def parse_args(argv: list[str]) -> ExperimentConfig:
-    """``--preset=NAME`` expands to that preset's flags; the user's flags follow and override them. A ``--env.type``
-    other than the preset's starts that env from its own defaults: the preset's ``--env.*`` flags are dropped."""
-    preset = "maze-quick"
-    for arg in argv:
-        if arg.startswith("--preset="):
-            preset = arg.split("=", 1)[1]
-        _refuse_legacy_flag(arg)
-    if preset not in PRESETS:
-        raise SystemExit(f"error: --preset={preset!r} is not valid; choose one of {sorted(PRESETS)}")
-    flags = PRESETS[preset]
-    if any(a.startswith("--steps=") for a in argv) and not any(a.startswith("--epochs=") for a in argv):
-        flags = [f for f in flags if not f.startswith("--epochs=")]  # the user's --steps beats the preset's epochs
-    env_type = [a for a in argv if a.startswith("--env.type=")]
-    if env_type and env_type[-1] not in flags:  # another env: the preset's settings were for its own
-        flags = [f for f in flags if not f.startswith("--env.")]
-    try:
-        return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *BASE_FLAGS, *flags, *argv])
-    except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
-        cause = err.__cause__
-        while cause is not None and not isinstance(cause, ValueError):
-            cause = cause.__cause__
-        if cause is not None:
-            raise SystemExit(f"error: {cause}") from None
-        raise
-
-
-def _refuse_legacy_flag(arg: str) -> None:
-    """The experiment's env flags before it took LeRobot's ``--env.*`` (``--game``, ``--train_levels``, ...): a
-    one-line error naming the flag to write instead."""
-    name, _, value = arg.removeprefix("--").partition("=")
-    if name == "game":
-        try:
-            new = f"--env.type={EnvConfig.get_choice_name(env_class(value))}"
-        except ValueError:
-            new = f"--env.type=<one of {game_env_types()}>"
-    elif name in LEGACY_ENV_FIELDS:
-        new = f"--env.{LEGACY_ENV_FIELDS[name]}={value}"
-    else:
-        return
-    raise SystemExit(f"error: --{name}={value} is now {new} (the experiment takes its env as LeRobot does: "
-                     "--env.type=..., --env.<field>=...)")
 
 
 class Experiment:

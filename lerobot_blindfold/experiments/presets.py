@@ -1,0 +1,191 @@
+"""The experiment's named presets (``--preset=NAME``) and its command line: a preset is the flags it stands for, and
+the user's flags follow and override them."""
+
+from __future__ import annotations
+
+import draccus
+from lerobot.envs.configs import EnvConfig
+
+from lerobot_blindfold.envs.configs import env_class
+from lerobot_blindfold.experiments.config import LEGACY_ENV_FIELDS, ExperimentConfig, game_env_types
+from lerobot_blindfold.lerobot_patches import config_error
+
+
+def _peg_split(k: int) -> list[str]:
+    """peg-k<k>: train on the first k of the paper's five training shapes, test on the other shapes."""
+    from lerobot_blindfold.peg.shapes import TRAIN_SHAPES
+
+    return [f"--env.train_shapes={','.join(TRAIN_SHAPES[:k])}", "--env.unseen_shapes=rest"]
+
+
+# Maze on levels 0:100, tested on levels from 1000 on: the CPU presets' split.
+MAZE_100 = ["--env.type=blindfold_maze", "--env.train_levels=0:100", "--env.unseen_levels=1000:max"]
+
+# The network and learning rate of the 2-CPU-core procgen presets: a small IMPALA on frames average-pooled to
+# 32 px (3x faster steps; maze's walls, mouse and cheese and heist's keys and locks stay visible), LayerNorm
+# before a GRU of 256 (without it the blindfolded clone's loss sat at its action prior, ln 4, for 2200 steps;
+# with it the prior is left by ~600), 8-step windows (as fast as episode chunks and not worse: README).
+CPU_POLICY = ["--policy.history=8", "--policy.hidden_dim=256", "--policy.impala_channels=[8,16,16]",
+              "--policy.optimizer_lr=1e-3", "--policy.feature_norm=true", "--policy.image_downsample=2",
+              "--policy.train_memory=window"]
+# The earlier CPU network (GRU of 128 on full 64 px frames, no LayerNorm): peg-cpu and sweep-radius were measured
+# with it (README) and keep it.
+SMALL_POLICY = ["--policy.history=8", "--policy.hidden_dim=128", "--policy.impala_channels=[8,16,16]",
+                "--policy.optimizer_lr=1e-3"]
+
+# The paper's peg protocol (400 demonstrations per training shape and expert, 24 attempts per shape, a GRU of
+# 1024 over a ResNet-10 of both wrist cameras and an MLP of the state, Gaussian head): a GPU job. The paper's
+# batch of 1024 is of single transitions; ours are 32-step windows, so 64 of them hold 2048 transitions.
+PEG_PAPER = [
+    "--env.type=blindfold_peg", "--arms=[informed,blindfolded]", "--episodes_per_level=400", "--seeds=[0,1,2]",
+    "--steps=20000", "--eval_points=5", "--batch_size=64", "--policy.history=32", "--policy.hidden_dim=1024",
+    "--policy.optimizer_lr=3e-4", "--eval_episodes=24", "--eval_batch_size=24", "--policy.device=cuda",
+    "--num_workers=8",
+]
+
+
+# Each preset is the list of flags it stands for; flags given on the command line come after and win.
+PRESETS: dict[str, list[str]] = {
+    # The README default: 2 CPU cores, <= 15 minutes after the set-up; both clones competent on their training
+    # levels. Each arm trains 4 epochs of its own data (informed ~1400 steps, blindfolded ~4300: its
+    # demonstrations are 3x longer), so neither is left at its action prior. Two checkpoints (2 and 4 epochs):
+    # with 4 every run still selected its last one, and the evaluations cost ~1.5 minutes of the 15.
+    "maze-quick": [
+        *MAZE_100, "--arms=[informed,blindfolded]",
+        "--episodes_per_level=4", "--seeds=[0,1,2]", "--epochs=4", "--eval_points=2", "--batch_size=16",
+        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
+    ],
+    # maze-quick's data and network with 5 seeds, 6 epochs per arm and 5 checkpoints; a run stops once its
+    # training-level score is 10/10 or has not improved for 2 checkpoints. Measured: 21 minutes on 2 cores, both
+    # clones competent (informed 9.63, blindfolded 9.40 on training levels; README).
+    "maze-cpu": [
+        *MAZE_100, "--arms=[informed,blindfolded]",
+        "--episodes_per_level=4", "--seeds=[0,1,2,3,4]", "--epochs=6", "--eval_points=5", "--stop_patience=2",
+        "--batch_size=16", *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
+    ],
+    # Heist on 2 CPU cores: 3 demonstrations on each of 100 levels (informed ~32 steps each, blindfolded ~70),
+    # 8 epochs per arm, 5 seeds. At 4 epochs the blindfolded clone was not competent (5.9 on 3 seeds; the figure
+    # is 6); a probe of 8 epochs on its training levels only (seeds 0, 1: 4.2 / 4.8 at 4 epochs, 5.5 / 6.8 at 6,
+    # 6.7 / 7.0 at 8; README) set 8.
+    "heist-cpu": [
+        "--env.type=blindfold_heist", "--env.train_levels=0:100", "--env.unseen_levels=1000:max",
+        "--arms=[informed,blindfolded]",
+        "--episodes_per_level=3", "--seeds=[0,1,2,3,4]", "--epochs=8", "--eval_points=4", "--batch_size=16",
+        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
+    ],
+    # A few minutes: the end-to-end test's preset.
+    "maze-tiny": [
+        "--env.type=blindfold_maze", "--env.train_levels=0:12", "--env.unseen_levels=1000:max",
+        "--arms=[informed,blindfolded]",
+        "--episodes_per_level=2", "--seeds=[0,1]", "--steps=30", "--eval_points=2", "--batch_size=4",
+        "--policy.history=4", "--policy.hidden_dim=16", "--policy.impala_channels=[4,8,8]",
+        "--policy.optimizer_lr=1e-3", "--eval_episodes=6", "--eval_batch_size=6",
+    ],
+    # The paper's protocol (200 levels, 20 demonstrations per level, 10 seeds, its hyperparameters, 40 epochs as
+    # its Table 8): a GPU job.
+    "maze-paper": [
+        "--env.type=blindfold_maze", "--env.train_levels=0:200", "--env.unseen_levels=250:max",
+        "--arms=[informed,blindfolded]",
+        "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--epochs=40", "--eval_points=10",
+        "--batch_size=256", "--policy.history=32", "--policy.hidden_dim=1024", "--policy.optimizer_lr=1e-5",
+        "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
+    ],
+    "heist-paper": [
+        "--env.type=blindfold_heist", "--env.train_levels=0:200", "--env.unseen_levels=250:max",
+        "--arms=[informed,blindfolded]",
+        "--episodes_per_level=20", "--seeds=[0,1,2,3,4,5,6,7,8,9]", "--epochs=40", "--eval_points=10",
+        "--batch_size=128", "--policy.history=32", "--policy.hidden_dim=1024", "--policy.optimizer_lr=1e-5",
+        "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
+    ],
+    # 100 levels with the BC-ext arm (paper Table 8).
+    "maze-100": [
+        "--env.type=blindfold_maze", "--env.train_levels=0:100", "--env.unseen_levels=250:max",
+        "--arms=[informed,informed-ext,blindfolded]", "--episodes_per_level=20", "--seeds=[0,1,2,3,4]",
+        "--epochs=40", "--eval_points=8", "--batch_size=256", "--policy.history=32", "--policy.hidden_dim=1024",
+        "--policy.optimizer_lr=1e-5", "--eval_episodes=100", "--policy.device=cuda", "--num_workers=8",
+    ],
+    # Peg: train on k shapes, test on the rest (paper Figs. 6 and 8).
+    **{f"peg-k{k}": [*PEG_PAPER, *_peg_split(k)] for k in (2, 3, 4, 5)},
+    # Peg noise study (paper Table 2): train square, star; test plus, ellipse; 400 demonstrations per P level.
+    "peg-noise": [
+        *PEG_PAPER, "--env.train_shapes=square,star", "--env.unseen_shapes=plus,ellipse",
+        "--arms=[informed,noise@100,noise@170,noise@200]", "--episodes_per_level=200",
+    ],
+    # Peg on 2 CPU cores: train hexagon and star (peg-k2's split), the paper's 400 demonstrations per shape, SERL's
+    # short episodes (150 steps: the experts need 20-90), 64 px cameras pooled to 32 px into an IMPALA trained end
+    # to end (no ImageNet trunk offline; a frozen random ResNet-10 never inserted the star), the mixture head (the
+    # yaw command is bimodal), lr halved at 3k and 4.5k steps (constant lr left checkpoints swinging 6% -> 59% ->
+    # 6% on the training shapes), 16 attempts per shape and checkpoint. Chosen on training-shape probes (README).
+    "peg-cpu": [
+        "--env.type=blindfold_peg", *_peg_split(2), "--env.image_size=64", "--env.max_steps=150",
+        "--arms=[informed,blindfolded]",
+        "--episodes_per_level=400", "--seeds=[0,1,2,3,4]", "--steps=6000", "--eval_points=3", "--batch_size=16",
+        *SMALL_POLICY, "--policy.action_head=gmm", "--policy.image_downsample=2",
+        "--policy.lr_decay_steps=[3000,4500]", "--eval_episodes=16", "--eval_batch_size=32",
+    ],
+    # A few minutes on a CPU: the peg end-to-end test's preset (small images, short episodes, few steps).
+    "peg-tiny": [
+        "--env.type=blindfold_peg", "--env.train_shapes=square", "--env.unseen_shapes=circle",
+        "--env.image_size=64",
+        "--policy.image_encoder=resnet10", "--policy.freeze_image_encoder=true", "--policy.action_head=gmm",
+        "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]",
+        "--steps=6", "--eval_points=1", "--batch_size=2", "--policy.history=4", "--policy.hidden_dim=16",
+        "--policy.optimizer_lr=1e-3", "--eval_episodes=2", "--eval_batch_size=2",
+    ],
+    # Beyond the paper: blindfold strength from none (a disc wider than the frame) to very small, with
+    # maze-quick's settings per arm (about 45 minutes on 2 CPU cores).
+    "sweep-radius": [
+        *MAZE_100,
+        "--arms=[informed,blindfolded@1.5,blindfolded@0.35,blindfolded@0.25,blindfolded@0.125,blindfolded@0.08]",
+        "--episodes_per_level=4", "--seeds=[0,1,2]", "--steps=300", "--eval_points=2", "--batch_size=16",
+        *SMALL_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
+    ],
+}
+
+
+# Before any preset: the experiment trains on the CPU unless told otherwise, and never pushes to the Hub.
+# (draccus rebuilds the nested policy from its class defaults once any --policy.* flag is given, so these are
+# flags rather than the field's default.)
+BASE_FLAGS = ["--policy.device=cpu", "--policy.push_to_hub=false"]
+
+
+def parse_args(argv: list[str]) -> ExperimentConfig:
+    """``--preset=NAME`` expands to that preset's flags; the user's flags follow and override them. A ``--env.type``
+    other than the preset's starts that env from its own defaults: the preset's ``--env.*`` flags are dropped."""
+    preset = "maze-quick"
+    for arg in argv:
+        if arg.startswith("--preset="):
+            preset = arg.split("=", 1)[1]
+        _refuse_legacy_flag(arg)
+    if preset not in PRESETS:
+        raise SystemExit(f"error: --preset={preset!r} is not valid; choose one of {sorted(PRESETS)}")
+    flags = PRESETS[preset]
+    if any(a.startswith("--steps=") for a in argv) and not any(a.startswith("--epochs=") for a in argv):
+        flags = [f for f in flags if not f.startswith("--epochs=")]  # the user's --steps beats the preset's epochs
+    env_type = [a for a in argv if a.startswith("--env.type=")]
+    if env_type and env_type[-1] not in flags:  # another env: the preset's settings were for its own
+        flags = [f for f in flags if not f.startswith("--env.")]
+    try:
+        return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *BASE_FLAGS, *flags, *argv])
+    except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
+        cause = config_error(err)
+        if isinstance(cause, ValueError):
+            raise SystemExit(f"error: {cause}") from None
+        raise
+
+
+def _refuse_legacy_flag(arg: str) -> None:
+    """The experiment's env flags before it took LeRobot's ``--env.*`` (``--game``, ``--train_levels``, ...): a
+    one-line error naming the flag to write instead."""
+    name, _, value = arg.removeprefix("--").partition("=")
+    if name == "game":
+        try:
+            new = f"--env.type={EnvConfig.get_choice_name(env_class(value))}"
+        except ValueError:
+            new = f"--env.type=<one of {game_env_types()}>"
+    elif name in LEGACY_ENV_FIELDS:
+        new = f"--env.{LEGACY_ENV_FIELDS[name]}={value}"
+    else:
+        return
+    raise SystemExit(f"error: --{name}={value} is now {new} (the experiment takes its env as LeRobot does: "
+                     "--env.type=..., --env.<field>=...)")
