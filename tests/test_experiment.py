@@ -147,7 +147,7 @@ def test_any_policy_field_reaches_lerobot_train_unnamed_by_the_experiment() -> N
         (["--arms=[informed,peeking]"], "unknown arm 'peeking'"),
         (["--arms=[informed-ext]"], "add 'blindfolded'"),
         (["--env.type=aloha"], r"^error: --env.type='aloha' is not a game the experiment can run; choose one of "
-                               r"\['blindfold_heist', 'blindfold_maze', 'blindfold_peg'\]$"),
+                               r"\['blindfold_heist', 'blindfold_maze', 'blindfold_peg'(, '\w+')*\]$"),  # + a test's games
         # The flags of the experiment before its env was LeRobot's: the flag to write instead.
         (["--game=peg"], r"^error: --game=peg is now --env.type=blindfold_peg "),
         (["--train_levels=0:10"], r"^error: --train_levels=0:10 is now --env.train_levels=0:10 "),
