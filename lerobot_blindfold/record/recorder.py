@@ -11,26 +11,20 @@ only successes. Finished episodes survive a kill: rerun with ``--resume=true`` a
 """
 
 import logging
-import math
 import os
 import shutil
 import sys
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from lerobot.configs import parser
-from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
-import lerobot_blindfold.envs.configs  # noqa: F401  (registers --env.type choices)
-from lerobot_blindfold.blindfolds.config import BlindfoldConfig, NoBlindfoldConfig
-from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experts.base import EpisodeControl
-from lerobot_blindfold.experts.config import ExpertConfig, InformedExpertConfig
 
+from .config import RecordConfig, RecordDatasetConfig, describe, first_difference, non_finite
 from .journal import (
     META_FILE,
     SNAPSHOT_DIR,
@@ -48,92 +42,14 @@ from .journal import (
     take_snapshot,
     uninterrupted,
 )
-from .sources import EpisodeSpec, Source, make_source
+from .sources import EpisodeSpec, make_source
 from .v3_writer import append_episodes
+
+__all__ = ["MAX_EPISODES", "RecordConfig", "RecordDatasetConfig", "Recorder", "RecordingInterrupted", "main", "record"]
 
 MAX_EPISODES = 1_000_000
 """The most episodes one dataset may plan. Each episode is a row of meta/blindfold.json, which every flush
 rewrites whole (a million rows: ~170 MB per flush), and a million maze episodes are already ~100 M frames."""
-
-@dataclass
-class RecordDatasetConfig:
-    repo_id: str = "local/blindfold_demos"
-    """Dataset id (any 'owner/name'; nothing is pushed)."""
-    root: str | None = None
-    """Directory of the dataset on local disk (required)."""
-    episodes_per_level: int = 1
-    """Demonstrations per level (per shape for peg). The paper: 20."""
-    video: bool = False
-    """Store frames as (lossy) video instead of lossless PNG images."""
-    flush_every: int = 50
-    """Episodes journaled between two appends to the dataset (each append ends with a finalize)."""
-    writer: str = "fast"
-    """"fast": the project's format-exact v3 writer (images only); "lerobot": LeRobot's own (always for video)."""
-
-
-@dataclass
-class RecordConfig:
-    env: EnvConfig = field(default_factory=BlindfoldMazeEnv)
-    expert: ExpertConfig = field(default_factory=InformedExpertConfig)
-    blindfold: BlindfoldConfig = field(default_factory=NoBlindfoldConfig)
-    dataset: RecordDatasetConfig = field(default_factory=RecordDatasetConfig)
-    keep_failed: bool = True
-    """Keep episodes that end without success (timeouts); the paper keeps successes only."""
-    resume: bool = False
-    """Continue an existing dataset at --dataset.root (after a crash or to add episodes)."""
-    seed: int = 0
-    """Base seed: each planned episode's expert and noise seeds derive from it and the level."""
-    max_steps: int | None = None
-    """Stop an episode after this many actions (None: the env's own timeout). The authors' GUI: 500."""
-    progress: bool = True
-    """Show a progress bar."""
-
-    def __post_init__(self) -> None:
-        if self.dataset.root is None:
-            raise ValueError("--dataset.root is required (the local directory to write the dataset to)")
-        if self.dataset.writer not in ("fast", "lerobot"):
-            raise ValueError(f"--dataset.writer={self.dataset.writer!r} is not valid; choose one of ['fast', 'lerobot']")
-        if self.dataset.episodes_per_level < 1:
-            raise ValueError(f"--dataset.episodes_per_level={self.dataset.episodes_per_level} must be >= 1")
-        if self.max_steps is not None and self.max_steps < 1:
-            raise ValueError(f"--max_steps={self.max_steps} must be >= 1")
-
-
-def _describe(cfg: RecordConfig, source: Source) -> dict[str, Any]:
-    """Everything that shapes an episode or its storage; a resume must match it field by field."""
-    return {
-        "env": source.describe(),
-        "expert": {"type": cfg.expert.type, **asdict(cfg.expert)},
-        "blindfold": {"type": cfg.blindfold.type, **asdict(cfg.blindfold)},
-        "keep_failed": cfg.keep_failed,
-        "seed": cfg.seed,
-        "max_steps": cfg.max_steps,
-        "video": cfg.dataset.video,
-    }
-
-
-def _first_difference(ours: Any, theirs: Any, path: str = "") -> tuple[str, Any, Any] | None:
-    """The first field (dotted path) where two descriptions differ, with both values. A ``type`` is compared
-    before its settings: another --blindfold.type is that, not a difference in a field the types do not share."""
-    if isinstance(ours, dict) and isinstance(theirs, dict):
-        for key in sorted(set(ours) | set(theirs), key=lambda k: (k != "type", str(k))):
-            found = _first_difference(ours.get(key, "<missing>"), theirs.get(key, "<missing>"), f"{path}.{key}")
-            if found:
-                return found
-        return None
-    return None if ours == theirs else (path.lstrip("."), ours, theirs)
-
-
-def _non_finite(tree: Any, path: str = "") -> tuple[str, float] | None:
-    """The first field holding inf or nan (meta/blindfold.json is JSON, which has neither), with its value."""
-    if isinstance(tree, dict):
-        for key, value in tree.items():
-            found = _non_finite(value, f"{path}.{key}")
-            if found:
-                return found
-    elif isinstance(tree, float) and not math.isfinite(tree):
-        return path.lstrip("."), tree
-    return None
 
 
 class RecordingInterrupted(KeyboardInterrupt):
@@ -149,9 +65,9 @@ class Recorder:
         self.root = Path(cfg.dataset.root)
         self.source = make_source(cfg.env)
         self.game = self.source.game
-        self.description = _describe(cfg, self.source)
+        self.description = describe(cfg, self.source)
         self.blindfold = cfg.blindfold.pipeline(self.game)  # builds (and so validates) it before any file exists
-        bad = _non_finite(self.description)
+        bad = non_finite(self.description)
         if bad:
             raise ValueError(f"--{bad[0]}={bad[1]} is not a finite number; meta/{META_FILE} could not hold it")
         # The plan is lazy, so its length is only a product; bounding it here refuses a huge plan at once.
@@ -196,7 +112,7 @@ class Recorder:
             if restore_snapshot(self.root):
                 logging.warning("rolled back an interrupted append; its episodes are replayed from the journal")
             meta = read_meta(self.root)
-            diff = _first_difference(self.description, {k: meta.get(k, "<missing>") for k in self.description})
+            diff = first_difference(self.description, {k: meta.get(k, "<missing>") for k in self.description})
             if diff:
                 field_name, ours, theirs = diff
                 raise ValueError(f"cannot resume {self.root}: {field_name} is {ours!r} here but {theirs!r} in the "
