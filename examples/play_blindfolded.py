@@ -20,7 +20,7 @@ from PIL import Image
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from lerobot_blindfold.blindfolds.config import BlindfoldConfig, HoleMaskConfig, LocalViewConfig  # noqa: E402
+from lerobot_blindfold.blindfolds.config import BlindfoldConfig  # noqa: E402
 from lerobot_blindfold.envs.configs import BlindfoldHeistEnv, BlindfoldMazeEnv, BlindfoldPegEnv  # noqa: E402
 from lerobot_blindfold.experts.config import InformedExpertConfig  # noqa: E402
 from lerobot_blindfold.record.sources import make_source  # noqa: E402
@@ -64,12 +64,12 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     games = {
-        "maze": (BlindfoldMazeEnv(train_levels="1:2"), LocalViewConfig()),
-        "heist": (BlindfoldHeistEnv(train_levels="0:1"), LocalViewConfig()),
-        "peg": (BlindfoldPegEnv(train_shapes="square", image_size=64), HoleMaskConfig()),
+        "maze": BlindfoldMazeEnv(train_levels="1:2"),
+        "heist": BlindfoldHeistEnv(train_levels="0:1"),
+        "peg": BlindfoldPegEnv(train_shapes="square", image_size=64),
     }
-    for game, (env_cfg, blindfold) in games.items():
-        grid = play(env_cfg, blindfold, args.steps)
+    for game, env_cfg in games.items():
+        grid = play(env_cfg, env_cfg.facts.blindfold, args.steps)  # the game's own blindfold
         path = out / f"{game}.png"
         Image.fromarray(grid).save(path)
         print(f"{game}: raw frames (left) and the operator's view (right) -> {path}")

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoBlindfoldConfig
+from lerobot_blindfold.blindfolds.config import NoBlindfoldConfig
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig, RandomExpertConfig
 from lerobot_blindfold.record.procgen_source import ProcgenSource
@@ -42,7 +42,7 @@ def main() -> None:
     experts = {
         "random": (RandomExpertConfig(), NoBlindfoldConfig()),
         "informed": (InformedExpertConfig(), NoBlindfoldConfig()),
-        "blindfolded": (BlindfoldedExpertConfig(), LocalViewConfig()),
+        "blindfolded": (BlindfoldedExpertConfig(), cfg.facts.blindfold),
     }
     trails: dict[str, list] = {}
     shown = 0
@@ -57,7 +57,7 @@ def main() -> None:
         print(f"{name:<12} {np.mean([s for s, _ in results]):>8.0%} {np.mean(steps):>11.1f}")
     env.reset(options={"level_seed": shown})
     full = env.render()
-    masked = LocalViewConfig().pipeline(cfg.facts.name)(
+    masked = cfg.facts.blindfold.pipeline(cfg.facts.name)(
         {"render": full.copy(), "agent_center": np.array(env.agent_pixel(512)) / 512}
     )["render"]
     panels = [Image.fromarray(full), Image.fromarray(masked), Image.fromarray(full)]

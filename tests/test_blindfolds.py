@@ -9,6 +9,7 @@ from lerobot.processor import DataProcessorPipeline
 from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoiseConfig
 from lerobot_blindfold.blindfolds.masks import add_noise, disc_mask, local_view
 from lerobot_blindfold.blindfolds.steps import HoleMaskBlindfold, LocalViewBlindfold, NoBlindfold, NoiseBlindfold
+from lerobot_blindfold.envs.configs import game_blindfold
 
 
 def _frame(h: int = 64, w: int = 64, seed: int = 0) -> np.ndarray:
@@ -80,7 +81,8 @@ def test_none_is_identity() -> None:
     [
         (lambda: LocalViewBlindfold(radius=0), "radius=0"),
         (lambda: NoiseBlindfold(max_noise=300), "max_noise=300"),
-        (lambda: LocalViewConfig().steps("peg"), "no default radius for 'peg'"),
+        (lambda: game_blindfold(LocalViewConfig(), "peg"), r"no default radius for 'peg'; games with one: \[.*'maze'"),
+        (lambda: LocalViewConfig().steps("maze"), "local_view has no radius for 'maze'.*game_blindfold"),
     ],
 )
 def test_bad_configs_raise_clear_errors(make, message) -> None:

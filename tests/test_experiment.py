@@ -216,7 +216,7 @@ def test_arm_short_forms_are_configs() -> None:
     maze = BlindfoldMazeEnv.facts
     assert parse_arm("blindfolded@0.1", maze) == ArmConfig("blindfolded@0.1", "blindfolded", LocalViewConfig(0.1))
     assert parse_arm("informed", maze) == ArmConfig("informed", "informed", NoBlindfoldConfig())
-    assert parse_arm("blindfolded", maze).blindfold_for(maze) == LocalViewConfig()
+    assert parse_arm("blindfolded", maze).blindfold_for(maze) == LocalViewConfig(1 / 8)
     assert parse_arm("blindfolded", BlindfoldPegEnv.facts).blindfold_for(BlindfoldPegEnv.facts) == HoleMaskConfig()
     with pytest.raises(ValueError, match="must be a finite number > 0"):  # the blindfold's own check, the only one
         parse_arm("blindfolded@-1", maze)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lerobot_blindfold.blindfolds.config import LocalViewConfig
 from lerobot_blindfold.envs.procgen_configs import BlindfoldHeistEnv
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
 from lerobot_blindfold.experts.heist import (
@@ -18,7 +17,7 @@ from lerobot_blindfold.procgen.heist_physics import EX, EY
 from lerobot_blindfold.record.procgen_source import ProcgenSource
 
 SOURCE = ProcgenSource(BlindfoldHeistEnv())
-BLINDFOLD = LocalViewConfig().pipeline("heist")  # radius 1/6 of the frame, as the authors' GUI
+BLINDFOLD = BlindfoldHeistEnv.facts.blindfold.pipeline("heist")  # radius 1/6 of the frame, as the authors' GUI
 VIEW_CELLS = 64 / 6 / (64 / 9)  # that radius in easy cells (1.5)
 
 

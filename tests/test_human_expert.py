@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from lerobot_blindfold.blindfolds.config import LocalViewConfig
+from lerobot_blindfold.envs.configs import game_blindfold
 from lerobot_blindfold.experts.human import HumanGameExpert
 from lerobot_blindfold.procgen.gym_env import MazeEnv
 from lerobot_blindfold.ui.game_input import direction_action
@@ -26,7 +27,7 @@ def _view(game: str = "maze", level: int = 3) -> tuple[dict, np.ndarray]:
     row, col = env.agent_pixel(64)
     raw_render = env.render()
     view = {"pixels": obs["pixels"].copy(), "agent_center": np.array([row / 64, col / 64]), "render": raw_render.copy()}
-    return LocalViewConfig().pipeline(game)(view), raw_render
+    return game_blindfold(LocalViewConfig(), game).pipeline(game)(view), raw_render
 
 
 def _key(key: int, up: bool = False) -> None:

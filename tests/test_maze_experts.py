@@ -57,7 +57,7 @@ def test_informed_expert_takes_the_shortest_path() -> None:
 def test_blindfolded_expert_solves_levels_and_explores_more() -> None:
     env = MazeEnv()
     blind, informed = BlindfoldedMazeExpert(), InformedMazeExpert()
-    bf = LocalViewConfig().pipeline("maze")
+    bf = BlindfoldMazeEnv.facts.blindfold.pipeline("maze")
     results = [run(env, blind, bf, level, seed=level) for level in range(40)]
     informed_steps = [len(run(env, informed, bf, level)[1]) for level in range(40)]
     assert all(ok for ok, _ in results)
@@ -97,7 +97,7 @@ def _far_cells(core, grid: np.ndarray, radius_cells: float) -> list[tuple[int, i
 def test_levels_differing_outside_the_view_give_the_same_actions_until_seen() -> None:
     """Move the cheese to another far cell: the blindfolded expert must act identically until either cheese
     cell enters its view; the informed expert reacts at once. At least one level must then diverge."""
-    bf = LocalViewConfig().pipeline("maze")
+    bf = BlindfoldMazeEnv.facts.blindfold.pipeline("maze")
     perception = MazePerception(15)
     diverged = 0
     for level in range(60):

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoBlindfoldConfig, NoiseConfig
+from lerobot_blindfold.envs.configs import game_blindfold
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experts.config import InformedExpertConfig
 from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock
@@ -133,7 +134,24 @@ def test_radius_zero_is_not_silently_the_default() -> None:
     with pytest.raises(ValueError, match="radius=0"):
         LocalViewConfig(radius=0)
     assert LocalViewConfig(radius=0.3).steps("maze")[0].radius == 0.3
-    assert LocalViewConfig().steps("maze")[0].radius == 1 / 8
+    # No radius: the game's own, from its env config's facts (the authors' GUI: 1/8 maze, 1/6 heist).
+    assert game_blindfold(LocalViewConfig(), "maze").steps("maze")[0].radius == 1 / 8
+    assert game_blindfold(LocalViewConfig(), "heist").steps("heist")[0].radius == 1 / 6
+    assert game_blindfold(LocalViewConfig(radius=0.3), "maze").radius == 0.3
+
+
+def test_a_local_view_without_a_radius_and_one_with_the_games_radius_resume_each_other(tmp_path) -> None:
+    """A dataset written with radius None (the game's own: the recorder CLI's --blindfold.type=local_view, and the
+    experiment's blindfolded arm before the radii moved into the games' facts) and one asking for the game's
+    radius record the same frames; another radius is still refused."""
+    root = tmp_path / "ds"
+    Recorder(cfg(root, blindfold=LocalViewConfig())).run()
+    assert json.loads((root / "meta" / "blindfold.json").read_text())["blindfold"] == {"type": "local_view",
+                                                                                     "radius": None}
+    assert Recorder(cfg(root, blindfold=LocalViewConfig(radius=1 / 8), resume=True, repeats=2)).run()["episodes"] == 6
+    with pytest.raises(ValueError, match=r"cannot resume .*: blindfold.radius is 0.2 here but 0.125 in the dataset"):
+        Recorder(cfg(root, blindfold=LocalViewConfig(radius=0.2), resume=True, repeats=3)).run()
+    assert Recorder(cfg(root, blindfold=LocalViewConfig(), resume=True, repeats=2)).run()["episodes"] == 6
 
 
 # -- issue 26: nothing written where it does not belong ---------------------------------------------------------

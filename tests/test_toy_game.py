@@ -1,6 +1,7 @@
 """A fourth game added from outside the package, in this file only: a gymnasium env (a corridor to walk to its
-end), its LeRobot env config with its facts, its recorder source and scripted experts; then
-``lerobot-blindfold-experiment`` records, trains, evaluates and reports on it end to end, the package unedited.
+end), its LeRobot env config with its facts (which name its recorder source and its scripted informed and
+blindfolded experts), and those; then ``lerobot-blindfold-experiment`` records, trains, evaluates and reports on
+it end to end with the standard arms (``--arms=[informed, blindfolded]``), the package unedited.
 
 The evaluation runs in a child process, which imports this module (``--env-module``, from ``PYTHONPATH``) to
 register the env config there too, as a user's plugin module would be imported.
@@ -25,7 +26,6 @@ from lerobot.envs.utils import FreezeAfterEpisodeEnd
 from lerobot_blindfold.blindfolds.config import LocalViewConfig
 from lerobot_blindfold.envs.facts import RETURN_SCORE, GameFacts
 from lerobot_blindfold.experts.base import Expert
-from lerobot_blindfold.experts.config import ExpertConfig
 from lerobot_blindfold.levels import LevelRange
 from lerobot_blindfold.record.sources import EpisodeSpec, Plan
 
@@ -119,6 +119,7 @@ class CorridorEnv(EnvConfig):
     facts: ClassVar[GameFacts] = GameFacts(
         name="corridor", task="Walk to the end of the corridor.", suites=("train_levels", "unseen_levels"),
         score=RETURN_SCORE, blindfold=LocalViewConfig(radius=0.2), moves=(LEFT, RIGHT),
+        experts={"informed": f"{__name__}:WalkRight", "blindfolded": f"{__name__}:FeelTheWay"},
         exploration=f"{__name__}:corridor_rows")
 
     task: str | None = "Corridor-v0"
@@ -170,18 +171,16 @@ class FeelTheWay(Expert):
         return LEFT if self.t == 1 else RIGHT
 
 
-@ExpertConfig.register_subclass("corridor_informed")
-@dataclass
-class WalkRightConfig(ExpertConfig):
-    def build(self, game: str, env_options: dict | None = None) -> Expert:
-        return WalkRight()
+def test_the_standard_experts_and_the_local_views_radius_come_from_the_games_facts() -> None:
+    from lerobot_blindfold.envs.configs import game_blindfold
+    from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig, RandomExpertConfig
 
-
-@ExpertConfig.register_subclass("corridor_blindfolded")
-@dataclass
-class FeelTheWayConfig(ExpertConfig):
-    def build(self, game: str, env_options: dict | None = None) -> Expert:
-        return FeelTheWay()
+    assert type(InformedExpertConfig().build("corridor")) is WalkRight
+    assert type(BlindfoldedExpertConfig().build("corridor")) is FeelTheWay
+    assert RandomExpertConfig().build("corridor").actions.tolist() == [LEFT, RIGHT]
+    assert game_blindfold(LocalViewConfig(), "corridor") == LocalViewConfig(radius=0.2)
+    with pytest.raises(ValueError, match=r"no blindfolded scripted expert for 'nowhere'; available for: \[.*'corridor'"):
+        BlindfoldedExpertConfig().build("nowhere")
 
 
 @pytest.mark.slow
@@ -192,8 +191,7 @@ def test_a_game_from_outside_the_package_runs_the_experiment_end_to_end(tmp_path
     out = tmp_path / "corridor"
     results = run_experiment([
         "--preset=maze-tiny", "--game=corridor", f"--output_dir={out}", "--train_levels=0:3", "--unseen_levels=3:5",
-        "--arms=[{name: informed, expert: corridor_informed, blindfold: {type: none}},"
-        "{name: blindfolded, expert: corridor_blindfolded}]",
+        "--arms=[informed, blindfolded]",  # the standard arms: --expert.type informed / blindfolded, from the facts
         "--episodes_per_level=1", "--seeds=[0]", "--steps=4", "--eval_points=1", "--eval_episodes=2",
         "--eval_batch_size=2",
     ])

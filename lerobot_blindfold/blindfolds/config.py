@@ -3,22 +3,17 @@
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import draccus
 from lerobot.processor import DataProcessorPipeline, ProcessorStep
 
 from lerobot_blindfold.peg import GAME as PEG
 from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS
-from lerobot_blindfold.procgen.heist import HeistCore
-from lerobot_blindfold.procgen.maze import MazeCore
 
 from .markers import COVERS, FALLBACKS, SIM_WRIST_CAMERAS, SIM_WRIST_FOVY, load_board, load_calibration
 from .steps import HoleMaskBlindfold, LocalViewBlindfold, MarkerHoleMaskBlindfold, NoBlindfold, NoiseBlindfold
 
-# The authors' GUI: radius = min(h, w) // 8 (maze) and // 6 (heist) on the 512 px render. A new game gives its
-# radius in its env config's facts (``LocalViewConfig(radius=...)``) instead of adding a row here.
-DEFAULT_RADIUS = {MazeCore.name: 1 / 8, HeistCore.name: 1 / 6}
 PROCGEN_GAMES = tuple(REDUCED_ACTIONS)  # games without a board (no hole to mask)
 
 
@@ -33,6 +28,11 @@ class BlindfoldConfig(draccus.ChoiceRegistry, abc.ABC):
     @abc.abstractmethod
     def steps(self, game: str) -> list[ProcessorStep]:
         """The processor steps for ``game`` (an env config's ``facts.name``: maze, heist, peg, ...)."""
+
+    def completed(self, own: BlindfoldConfig) -> BlindfoldConfig:
+        """This blindfold in a game whose own blindfold (its env config's ``facts.blindfold``) is ``own``: what it
+        leaves to the game taken from there. Only a local view leaves something, its radius."""
+        return self
 
     def pipeline(self, game: str) -> DataProcessorPipeline:
         """A pipeline from an observation dict to the operator's observation dict."""
@@ -55,16 +55,24 @@ class NoBlindfoldConfig(BlindfoldConfig):
 @dataclass
 class LocalViewConfig(BlindfoldConfig):
     radius: float | None = None
-    """Visible disc radius as a fraction of the frame width; None: 1/8 for maze, 1/6 for heist (the authors' GUI)."""
+    """Visible disc radius as a fraction of the frame width; None: the game's own, the radius of its env config's
+    ``facts.blindfold`` (maze 1/8, heist 1/6: the authors' GUI), filled in by ``completed`` (the recorder, the
+    robots and the experiment's arms call it through ``envs.configs.game_blindfold`` or the game's facts)."""
 
     def __post_init__(self) -> None:
         if self.radius is not None:  # the step holds the one rule for a radius; a bad flag stops here, early
             LocalViewBlindfold(radius=self.radius)
 
+    def completed(self, own: BlindfoldConfig) -> BlindfoldConfig:
+        if self.radius is None and isinstance(own, LocalViewConfig) and own.radius is not None:
+            return replace(self, radius=own.radius)
+        return self
+
     def steps(self, game: str) -> list[ProcessorStep]:
-        if self.radius is None and game not in DEFAULT_RADIUS:
-            raise ValueError(f"local_view has no default radius for {game!r}; games with one: {sorted(DEFAULT_RADIUS)}")
-        return [LocalViewBlindfold(radius=self.radius if self.radius is not None else DEFAULT_RADIUS[game])]
+        if self.radius is None:
+            raise ValueError(f"local_view has no radius for {game!r}: give one (radius=R), or the game's own if its "
+                             "blindfold is a local view (lerobot_blindfold.envs.configs.game_blindfold)")
+        return [LocalViewBlindfold(radius=self.radius)]
 
 
 @BlindfoldConfig.register_subclass("noise")

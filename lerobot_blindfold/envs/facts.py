@@ -7,7 +7,8 @@ env config, beside its suites and its recorder source, and nothing above it chan
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 
@@ -46,7 +47,13 @@ class GameFacts:
     score: ScoreKind
     """How a suite's evaluation becomes its score."""
     blindfold: Any
-    """The ``BlindfoldConfig`` the blindfolded expert sees unless an arm says otherwise."""
+    """The ``BlindfoldConfig`` the blindfolded expert sees unless an arm says otherwise, with the game's own
+    settings (a local view's radius): a ``--blindfold`` of its type that leaves one unset takes it from here
+    (``envs.configs.game_blindfold``)."""
+    experts: Mapping[str, str] = field(default_factory=dict)
+    """The game's scripted experts, ``--expert.type`` -> ``"module:Class"`` (``{"informed": ..., "blindfolded":
+    ...}``), imported only when one is built; the class is called with those of the env's ``gym_kwargs`` its
+    constructor takes."""
     baselines: tuple[str, ...] = ("random", "random-moves")
     """The untrained baselines that fit the game; the experiment evaluates all of them by default."""
     moves: tuple[int, ...] | None = None

@@ -78,6 +78,8 @@ class BlindfoldPegEnv(EnvConfig):
     facts: ClassVar[GameFacts] = GameFacts(
         name=GAME, task="Insert the peg into the hole.", suites=("train_shapes", "unseen_shapes"),
         score=SUCCESS_SCORE, blindfold=HoleMaskConfig(), baselines=("random",),
+        experts={"informed": "lerobot_blindfold.experts.peg:InformedPegExpert",
+                 "blindfolded": "lerobot_blindfold.experts.peg:BlindfoldedPegExpert"},
         exploration="lerobot_blindfold.metrics:peg_rows",
         exploration_labels=("yaw travelled / 2 pi", "yaw-histogram entropy (bits)"),
         score_text="insertion success rate (%)", episodes_text="attempts per shape and seed",

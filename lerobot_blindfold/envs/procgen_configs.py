@@ -147,9 +147,11 @@ class BlindfoldMazeEnv(_ProcgenEnvConfig):
     task: str | None = "Maze-v0"
     vector_cls = MazeVectorEnv
     env_cls = MazeEnv
-    # The authors' GUI shows the maze through a disc of 1/8 of the frame (LocalViewConfig's default for "maze").
+    # The authors' GUI shows the maze through a disc of radius min(h, w) // 8 of its 512 px render.
     facts = GameFacts(name="maze", task="Find the cheese in the maze.", suites=SUITES, score=RETURN_SCORE,
-                      blindfold=LocalViewConfig(), moves=REDUCED_ACTIONS["maze"])
+                      blindfold=LocalViewConfig(radius=1 / 8), moves=REDUCED_ACTIONS["maze"],
+                      experts={"informed": "lerobot_blindfold.experts.maze:InformedMazeExpert",
+                               "blindfolded": "lerobot_blindfold.experts.maze:BlindfoldedMazeExpert"})
 
 
 @EnvConfig.register_subclass("blindfold_heist")
@@ -160,5 +162,8 @@ class BlindfoldHeistEnv(_ProcgenEnvConfig):
     task: str | None = "Heist-v0"
     vector_cls = HeistVectorEnv
     env_cls = HeistEnv
+    # The authors' GUI: a disc of radius min(h, w) // 6.
     facts = GameFacts(name="heist", task="Collect the keys in order, open the locks, take the gem.", suites=SUITES,
-                      score=RETURN_SCORE, blindfold=LocalViewConfig(), moves=REDUCED_ACTIONS["heist"])
+                      score=RETURN_SCORE, blindfold=LocalViewConfig(radius=1 / 6), moves=REDUCED_ACTIONS["heist"],
+                      experts={"informed": "lerobot_blindfold.experts.heist:InformedHeistExpert",
+                               "blindfolded": "lerobot_blindfold.experts.heist:BlindfoldedHeistExpert"})

@@ -43,9 +43,10 @@ class ArmConfig:
         return getattr(self.blindfold, "max_noise", None)
 
     def blindfold_for(self, facts: GameFacts) -> BlindfoldConfig:
-        """What the arm's expert is shown in the game of ``facts``."""
+        """What the arm's expert is shown in the game of ``facts``; what its blindfold leaves to the game (a local
+        view's radius) comes from the game's own (``BlindfoldConfig.completed``)."""
         if self.blindfold is not None:
-            return self.blindfold
+            return self.blindfold.completed(facts.blindfold)
         return NoBlindfoldConfig() if self.expert == "informed" else replace(facts.blindfold)
 
 

@@ -10,20 +10,9 @@ from typing import Any
 
 import draccus
 
-from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS
+from lerobot_blindfold.envs.configs import game_envs
 
 from .base import Expert, RandomExpert
-
-# (expert type, game) -> "module:Class"; imported on use so the games' experts load only when needed.
-SCRIPTED: dict[tuple[str, str], str] = {
-    ("informed", "maze"): "lerobot_blindfold.experts.maze:InformedMazeExpert",
-    ("blindfolded", "maze"): "lerobot_blindfold.experts.maze:BlindfoldedMazeExpert",
-    ("informed", "heist"): "lerobot_blindfold.experts.heist:InformedHeistExpert",
-    ("blindfolded", "heist"): "lerobot_blindfold.experts.heist:BlindfoldedHeistExpert",
-    ("informed", "peg"): "lerobot_blindfold.experts.peg:InformedPegExpert",
-    ("blindfolded", "peg"): "lerobot_blindfold.experts.peg:BlindfoldedPegExpert",
-}
-GAME_MOVES = REDUCED_ACTIONS  # the moves the scripted experts use: the envs' reduced action set
 
 
 def _load(path: str) -> type:
@@ -39,16 +28,17 @@ class ExpertConfig(draccus.ChoiceRegistry, abc.ABC):
 
     @abc.abstractmethod
     def build(self, game: str, env_options: dict[str, Any] | None = None) -> Expert:
-        """The expert for ``game`` ("maze", "heist", "peg"); ``env_options`` are the env's kwargs
+        """The expert for ``game`` (an env config's ``facts.name``); ``env_options`` are the env's kwargs
         (difficulty, asset style), which an expert may need to recognise what it sees."""
 
 
 def _scripted(kind: str, game: str, env_options: dict[str, Any] | None) -> Expert:
-    key = (kind, game)
-    if key not in SCRIPTED:
-        games = sorted(g for k, g in SCRIPTED if k == kind)
+    """The ``kind`` expert that ``game``'s facts name (``facts.experts``), imported only now."""
+    experts = {name: cls.facts.experts for name, cls in game_envs().items()}
+    if kind not in experts.get(game, {}):
+        games = sorted(g for g, kinds in experts.items() if kind in kinds)
         raise ValueError(f"no {kind} scripted expert for {game!r}; available for: {games}")
-    cls = _load(SCRIPTED[key])
+    cls = _load(experts[game][kind])
     accepted = inspect.signature(cls).parameters
     return cls(**{k: v for k, v in (env_options or {}).items() if k in accepted})
 
@@ -97,6 +87,7 @@ class RandomExpertConfig(ExpertConfig):
     """Uniformly random moves (a baseline)."""
 
     def build(self, game: str, env_options: dict[str, Any] | None = None) -> Expert:
-        if game not in GAME_MOVES:
-            raise ValueError(f"random expert supports {sorted(GAME_MOVES)}, not {game!r}")
-        return RandomExpert(GAME_MOVES[game])
+        moves = {name: cls.facts.moves for name, cls in game_envs().items() if cls.facts.moves is not None}
+        if game not in moves:
+            raise ValueError(f"random expert supports {sorted(moves)}, not {game!r}")
+        return RandomExpert(moves[game])

@@ -7,8 +7,8 @@ from typing import Any
 
 from lerobot.envs.configs import EnvConfig
 
-import lerobot_blindfold.envs.configs  # noqa: F401  (registers --env.type choices)
 from lerobot_blindfold.blindfolds.config import BlindfoldConfig, NoBlindfoldConfig
+from lerobot_blindfold.envs.configs import game_blindfold  # importing it registers the --env.type choices
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experts.config import ExpertConfig, InformedExpertConfig
 
@@ -70,6 +70,21 @@ def describe(cfg: RecordConfig, source: Source) -> dict[str, Any]:
         "max_steps": cfg.max_steps,
         "video": cfg.dataset.video,
     }
+
+
+def as_applied(description: dict[str, Any], game: str) -> dict[str, Any]:
+    """``description`` with its blindfold as the recording applies it in ``game`` (``envs.configs.game_blindfold``),
+    for a resume to compare: a local view written without a radius (the game's own) and one with the game's radius
+    written out record the same frames, so either resumes the other. (An experiment's blindfolded arm wrote None
+    before the games' radii moved into their facts, and writes the radius since.) A blindfold this version cannot
+    build is compared as written."""
+    spec = description.get("blindfold")
+    try:
+        kind = BlindfoldConfig.get_choice_class(spec["type"])
+        blindfold = game_blindfold(kind(**{k: v for k, v in spec.items() if k != "type"}), game)
+    except (KeyError, TypeError, ValueError):
+        return description
+    return {**description, "blindfold": {"type": blindfold.type, **asdict(blindfold)}}
 
 
 def first_difference(ours: Any, theirs: Any, path: str = "") -> tuple[str, Any, Any] | None:

@@ -22,9 +22,10 @@ import numpy as np
 from lerobot.configs import parser
 from tqdm import tqdm
 
+from lerobot_blindfold.envs.configs import game_blindfold
 from lerobot_blindfold.experts.base import EpisodeControl
 
-from .config import RecordConfig, RecordDatasetConfig, describe, first_difference, non_finite
+from .config import RecordConfig, RecordDatasetConfig, as_applied, describe, first_difference, non_finite
 from .journal import (
     META_FILE,
     SNAPSHOT_DIR,
@@ -65,8 +66,9 @@ class Recorder:
         self.root = Path(cfg.dataset.root)
         self.source = make_source(cfg.env)
         self.game = self.source.game
-        self.description = describe(cfg, self.source)
-        self.blindfold = cfg.blindfold.pipeline(self.game)  # builds (and so validates) it before any file exists
+        self.description = describe(cfg, self.source)  # the blindfold as given: radius None stays None
+        # Built (and so validated) before any file exists; a local view without a radius gets the game's own.
+        self.blindfold = game_blindfold(cfg.blindfold, self.game).pipeline(self.game)
         bad = non_finite(self.description)
         if bad:
             raise ValueError(f"--{bad[0]}={bad[1]} is not a finite number; meta/{META_FILE} could not hold it")
@@ -112,7 +114,8 @@ class Recorder:
             if restore_snapshot(self.root):
                 logging.warning("rolled back an interrupted append; its episodes are replayed from the journal")
             meta = read_meta(self.root)
-            diff = first_difference(self.description, {k: meta.get(k, "<missing>") for k in self.description})
+            theirs = {k: meta.get(k, "<missing>") for k in self.description}
+            diff = first_difference(as_applied(self.description, self.game), as_applied(theirs, self.game))
             if diff:
                 field_name, ours, theirs = diff
                 raise ValueError(f"cannot resume {self.root}: {field_name} is {ours!r} here but {theirs!r} in the "

@@ -29,6 +29,7 @@ import numpy as np
 from lerobot.robots.robot import Robot
 from lerobot.robots.utils import make_robot_from_config
 
+from lerobot_blindfold.envs.configs import game_blindfold
 from lerobot_blindfold.lerobot_patches import rebind
 from lerobot_blindfold.teleop.link import LINK
 from lerobot_blindfold.ui.window import GameWindow, acquire_window, release_window
@@ -62,7 +63,7 @@ class BlindfoldedRobot(Robot):
         # robot_type: it is the inner robot that acts and whose raw data are recorded.
         self.name = self.inner.name
         self.game = str(getattr(self.inner, "game", None) or "robot")
-        self.pipeline = config.blindfold.pipeline(self.game)
+        self.pipeline = game_blindfold(config.blindfold, self.game).pipeline(self.game)  # a game's own radius
         features = self.inner.observation_features
         self.image_keys = [k for k, v in features.items() if isinstance(v, tuple) and len(v) == 3]
         if hasattr(self.inner, "publish_views"):

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from lerobot_blindfold.envs.configs import game_blindfold
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
 from lerobot_blindfold.record.sources import make_source
 
@@ -69,7 +70,7 @@ class _Mirror:
         env_cfg = env_config(study, game)
         self.source = make_source(env_cfg)
         self.env = self.source.make_env()
-        self.blindfold = study.condition(condition).blindfold_config().pipeline(game)
+        self.blindfold = game_blindfold(study.condition(condition).blindfold_config(), game).pipeline(game)
         kind = BlindfoldedExpertConfig if study.condition(condition).masked else InformedExpertConfig
         self.expert = kind().build(game, env_cfg.gym_kwargs)
         self.to_move = {a: m for m, a in MOVES[game].items()}

@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
+from lerobot_blindfold.envs.configs import game_blindfold
+
 from .assignment import PlannedEpisode
 from .participants import Participant, now
 from .player import Player
@@ -240,9 +242,9 @@ class Game:
     async def _start(self, s: Session, index: int) -> None:
         ep = s.plan[index]
         if ep.dataset not in s.players:
-            cond = self.study.condition(ep.condition)
+            blindfold = game_blindfold(self.study.condition(ep.condition).blindfold_config(), ep.game)
             s.players[ep.dataset] = await self.server.cpu(
-                Player, self.server.sources[ep.game], cond.blindfold_config().pipeline(ep.game),
+                Player, self.server.sources[ep.game], blindfold.pipeline(ep.game),
                 self.study.steps_limit(ep.game), self.study.image_format, self.study.image_quality)
         s.current, s.redos = index, 0
         s.started, s.started_at = time.monotonic(), now()

@@ -11,9 +11,9 @@ Simulator modules import neither torch, LeRobot nor draccus. Circles are reporte
 modules, for every import: module-level ones, lazy ones inside functions (a circle that only works because one side
 waits) and ``if TYPE_CHECKING:`` ones: a type
 that two modules need of each other belongs in a third (or is a Protocol), not in a circle hidden from the
-interpreter. A game's name as a string literal (``"maze"``) may appear only in the simulators, the experts and
-the env configs (which state each game's facts, ``envs/facts.py``); anywhere else it is a place a new game would
-have to be added by hand.
+interpreter. A game's name (the ``facts.name`` of a registered env config) as a string literal (``"maze"``) may
+appear only in the simulators, the experts and the env configs (which state each game's facts, ``envs/facts.py``);
+anywhere else it is a place a new game would have to be added by hand.
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [  # lowest first
     ("analysis and drivers", ("metrics", "experiments", "demo", "tools", "serve")),
 ]
 FORBIDDEN_IN_SIMULATORS = ("torch", "lerobot", "draccus", "torchvision")
-GAME_NAMES = ("maze", "heist", "peg")  # this checker's own list, the one place above the games that names them
 GAME_NAME_HOMES = ("procgen", "peg", "experts", "envs")  # units that may name a game
 LAYER_OF = {unit: i for i, (_, units) in enumerate(LAYERS) for unit in units}
 
@@ -113,16 +112,25 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return out
 
 
+def game_names() -> set[str]:
+    """The games there are: the names in the facts of every registered env config (``envs.configs.game_envs``),
+    so a new game is checked without being added here."""
+    from lerobot_blindfold.envs.configs import game_envs
+
+    return set(game_envs())
+
+
 def game_name_literals(root: Path | None = None) -> list[str]:
     """``path:line: 'maze'`` for every game name written as a string literal outside ``GAME_NAME_HOMES`` (this
     checker excepted). Docstrings and longer strings do not count: only a literal that *is* a game's name."""
     root = root or Path(__file__).resolve().parents[1]
+    names = game_names()
     found = []
     for module, path in _modules(root).items():
         if unit_of(module) in GAME_NAME_HOMES or module == f"{PACKAGE}.tools.check_layers":
             continue
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.Constant) and node.value in GAME_NAMES:
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in names:
                 found.append(f"{path.relative_to(root.parent)}:{node.lineno}: {node.value!r}")
     return found
 
