@@ -36,7 +36,7 @@ from typing import Any
 import draccus
 from lerobot.envs.configs import EnvConfig
 
-from lerobot_blindfold.envs.configs import env_class, game_envs
+from lerobot_blindfold.envs.configs import env_class, facts_of, game_envs
 from lerobot_blindfold.envs.facts import GameFacts
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experiments.arms import ArmConfig, parse_arm
@@ -115,7 +115,7 @@ class ExperimentConfig:
 
     def __post_init__(self) -> None:
         # The env config checked its own fields when draccus built it; here only that it is a game.
-        if not isinstance(getattr(self.env, "facts", None), GameFacts):
+        if facts_of(self.env.type) is None:
             raise ValueError(f"--env.type={self.env.type!r} is not a game the experiment can run; choose one of "
                              f"{game_env_types()}")
         facts = self.facts
@@ -178,9 +178,12 @@ def env_from_config(config: Mapping[str, Any]) -> EnvConfig:
     """The env config of a saved experiment config (``config.json``, ``results.json``'s ``config``)."""
     env = dict(upgrade_config(config)["env"])
     cls = EnvConfig.get_choice_class(env.pop("type"))
-    derived = ("features", "features_map")  # follow from the other fields (peg's from image_size and obs_type)
-    return cls(**{f.name: env[f.name] for f in fields(cls) if f.init and f.name in env and f.name not in derived})
+    return cls(**{f.name: env[f.name] for f in fields(cls)
+                  if f.init and f.name in env and f.name not in DERIVED_ENV_FIELDS})
 
+
+# An env config's fields that follow from its others (peg's features from image_size and obs_type): not saved.
+DERIVED_ENV_FIELDS = ("features", "features_map")
 
 # The env settings of experiment configs written before the env was nested (its field -> the env config's field).
 LEGACY_ENV_FIELDS = {"distribution_mode": "distribution_mode", "train_levels": "train_levels",
@@ -191,7 +194,7 @@ LEGACY_ENV_FIELDS = {"distribution_mode": "distribution_mode", "train_levels": "
 def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
     """A saved experiment config in today's form: one written before the env was nested (``game`` and the
     mirrored fields above) gets the ``env`` those stood for, with every other env field at its default as it
-    was then, so old experiment folders resume and report (``resume.check_resume``, ``Results.from_json``)."""
+    was then, so old experiment folders resume (``resume.check_resume``) and report (``env_from_config``)."""
     if "game" not in config:
         return dict(config)
     cls = env_class(config["game"])
@@ -204,8 +207,7 @@ def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
 
 def encode_env(env: EnvConfig) -> dict[str, Any]:
     """An env config as plain JSON: its type and settings (its features follow from them)."""
-    derived = ("features", "features_map")
-    return {"type": env.type, **{k: v for k, v in draccus.encode(env).items() if k not in derived}}
+    return {"type": env.type, **{k: v for k, v in draccus.encode(env).items() if k not in DERIVED_ENV_FIELDS}}
 
 
 def encode_config(cfg: ExperimentConfig) -> dict[str, Any]:
