@@ -1,6 +1,8 @@
 """``lerobot-blindfold-metrics``: the paper's exploration table for recorded datasets.
 
-Per dataset (one expert each): mean +- std of steps per episode, coverage and state-visitation entropy (bits).
+Per dataset (one expert each): mean +- std of steps per episode, distinct trajectories per level (a
+Procgen level, a peg shape; 1.00 where every demonstration of a level is a copy of one), coverage and
+state-visitation entropy (bits).
 
 * Maze and heist: coverage = distinct visited accessible cells / all accessible cells of the level, entropy of
   the visited-cell distribution. The agent's cells are recovered by replaying each episode's actions on its
@@ -138,13 +140,38 @@ def dataset_metrics(root: Path) -> dict[str, Any]:
     return {
         "root": str(root),
         "game": game,
-        "expert": meta["expert"]["type"],
+        "expert": expert_label(meta["expert"]),
         "blindfold": meta["blindfold"]["type"],
         "episodes": len(rows),
         "success": _success_rate(root, meta),
+        "distinct_per_level": float(np.mean(list(distinct_trajectories(root).values()))),
         "summary": summary,
         "per_episode": rows,
     }
+
+
+def expert_label(expert: dict[str, Any]) -> str:
+    """The expert's type, with its player where it is not the optimal one (``informed/humanlike``)."""
+    player = expert.get("player", "optimal")
+    return expert["type"] if player == "optimal" else f"{expert['type']}/{player}"
+
+
+def distinct_trajectories(root: Path) -> dict[int, int]:
+    """Distinct action sequences of each level (Procgen: its ``level_seed``; a game without one: its task, a
+    peg shape): 1 where every demonstration of a level is a copy of one trajectory."""
+    import pyarrow.parquet as pq
+
+    first = next(iter(sorted((root / "data").rglob("*.parquet"))), None)
+    names = pq.read_schema(first).names if first is not None else []
+    level = "level_seed" if "level_seed" in names else "task_index"
+    table = _frames(root, ["episode_index", level, "action"])
+    per_level: dict[int, set[bytes]] = {}
+    for _, frame in table.groupby("episode_index", sort=True):
+        actions = frame["action"].to_numpy()
+        if actions.dtype == object:  # vector actions (peg) come as one array per frame
+            actions = np.stack(actions)
+        per_level.setdefault(int(frame[level].iloc[0]), set()).add(np.ascontiguousarray(actions).tobytes())
+    return {key: len(seqs) for key, seqs in per_level.items()}
 
 
 def _success_rate(root: Path, meta: dict[str, Any]) -> float:
@@ -177,14 +204,15 @@ def replay_rows(root: Path, env_meta: dict[str, Any]) -> list[dict[str, Any]]:
 
 def markdown_table(results: list[dict[str, Any]]) -> str:
     lines = [
-        "| dataset | expert | blindfold | episodes | success | steps | coverage | entropy (bits) |",
-        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |",
+        "| dataset | expert | blindfold | episodes | success | steps | distinct per level | coverage | entropy (bits) |",
+        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in results:
         s = r["summary"]
         lines.append(
             f"| {Path(r['root']).name} | {r['expert']} | {r['blindfold']} | {r['episodes']} | {r['success']:.0%} | "
-            f"{s['steps'][0]:.1f} ± {s['steps'][1]:.1f} | {s['coverage'][0]:.3f} ± {s['coverage'][1]:.3f} | "
+            f"{s['steps'][0]:.1f} ± {s['steps'][1]:.1f} | {r['distinct_per_level']:.2f} | "
+            f"{s['coverage'][0]:.3f} ± {s['coverage'][1]:.3f} | "
             f"{s['entropy'][0]:.2f} ± {s['entropy'][1]:.2f} |"
         )
     return "\n".join(lines)

@@ -282,7 +282,7 @@ def test_an_arm_holds_any_registered_blindfold() -> None:
     assert cfg.arm_specs[2].expert == "informed" and cfg.arm_specs[2].noise == 50
     assert draccus.encode(cfg)["arms"][0] == "informed"
     assert draccus.encode(cfg)["arms"][1] == {"name": "wide", "expert": "blindfolded", "extended": False,
-                                              "blindfold": {"type": "local_view", "radius": 0.3}}
+                                              "blindfold": {"type": "local_view", "radius": 0.3}, "player": None}
     for arms, message in [
         ("[{name: a, blindfold: {type: nope}}]", r"^error: arm 'a': blindfold type 'nope' is not valid; choose one of "
                                                  r"\[.*'local_view'.*\]"),
@@ -486,7 +486,7 @@ def test_short_form_arms_and_their_explicit_configs_give_the_same_results(tiny_e
 
     assert comparable(explicit, tmp_path / "exp") == comparable(short, out)
     assert explicit["config"]["arms"][1] == {"name": "blindfolded", "expert": "blindfolded", "extended": False,
-                                             "blindfold": {"type": "local_view", "radius": None}}
+                                             "blindfold": {"type": "local_view", "radius": None}, "player": None}
     assert short["config"]["arms"] == ["informed", "blindfolded"]  # short forms stay strings: old folders resume
     for arm in ("informed", "blindfolded"):  # the datasets record the same blindfold and the same frames
         meta = [json.loads((root / "data" / arm / "meta" / "blindfold.json").read_text()) for root in (out, tmp_path / "exp")]

@@ -54,6 +54,10 @@ class GameFacts:
     """The game's scripted experts, ``--expert.type`` -> ``"module:Class"`` (``{"informed": ..., "blindfolded":
     ...}``), imported only when one is built; the class is called with those of the env's ``gym_kwargs`` its
     constructor takes."""
+    people_steps: Mapping[str, float] = field(default_factory=dict)
+    """The paper's people's mean steps per demonstration in this game, per scripted expert (``{"informed": ...,
+    "blindfolded": ...}``), which the human-like experts are calibrated to; empty where the paper gives none
+    (``record/calibration.py`` says what those are calibrated to instead)."""
     baselines: tuple[str, ...] = ("random", "random-moves")
     """The untrained baselines that fit the game; the experiment evaluates all of them by default."""
     moves: tuple[int, ...] | None = None

@@ -151,7 +151,8 @@ class BlindfoldMazeEnv(_ProcgenEnvConfig):
     facts = GameFacts(name="maze", task="Find the cheese in the maze.", suites=SUITES, score=RETURN_SCORE,
                       blindfold=LocalViewConfig(radius=1 / 8), moves=REDUCED_ACTIONS["maze"],
                       experts={"informed": "lerobot_blindfold.experts.maze:InformedMazeExpert",
-                               "blindfolded": "lerobot_blindfold.experts.maze:BlindfoldedMazeExpert"})
+                               "blindfolded": "lerobot_blindfold.experts.maze:BlindfoldedMazeExpert"},
+                      people_steps={"informed": 28.6, "blindfolded": 51.6})  # the paper's appendix
 
 
 @EnvConfig.register_subclass("blindfold_heist")

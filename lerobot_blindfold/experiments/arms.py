@@ -32,6 +32,9 @@ class ArmConfig:
     the informed expert, the game's own blindfold (``facts.blindfold`` of its env config) for any other."""
     extended: bool = False
     """Record as many demonstrations as give the ``blindfolded`` arm's total steps (informed-ext)."""
+    player: str | None = None
+    """How a scripted expert plays (``--expert.player``): "optimal" or "humanlike"; None: the experiment's
+    ``--expert_player``."""
 
     @property
     def radius(self) -> float | None:

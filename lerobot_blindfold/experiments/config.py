@@ -41,7 +41,7 @@ from lerobot_blindfold.envs.facts import GameFacts
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experiments.arms import ArmConfig, parse_arm
 from lerobot_blindfold.experiments.launch import LAUNCHERS, RayConfig
-from lerobot_blindfold.experts.config import ExpertConfig
+from lerobot_blindfold.experts.config import PLAYERS, ExpertConfig, ScriptedExpertConfig
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
 
 
@@ -59,6 +59,10 @@ class ExperimentConfig:
     arms: list[ArmConfig | str] = field(default_factory=lambda: ["informed", "blindfolded"])
     """Demonstration conditions to compare: short forms or ``{name: ..., expert: ..., blindfold: {type: ...}}``
     mappings (see the module docstring)."""
+    expert_player: str = "optimal"
+    """How every arm's scripted expert plays, unless the arm says (its ``player``): "optimal" (the shortest path;
+    the blindfolded one the nearest frontier) or "humanlike" (Boltzmann-rational, calibrated to the paper's
+    people's steps per demonstration: ``--expert.player`` of ``lerobot-blindfold-record``)."""
     episodes_per_level: int = 4
     """Demonstrations per training level and arm (the paper: 20); for peg, per training shape (the paper: 400)."""
     video: bool = False
@@ -121,9 +125,13 @@ class ExperimentConfig:
         facts = self.facts
         self.arm_specs = [parse_arm(a, facts) if isinstance(a, str) else a for a in self.arms]
         experts = ExpertConfig.get_known_choices()
+        if self.expert_player not in PLAYERS:
+            raise ValueError(f"--expert_player={self.expert_player!r} is not valid; choose one of {list(PLAYERS)}")
         for arm in self.arm_specs:
             if arm.expert not in experts:
                 raise ValueError(f"arm {arm.name!r}: expert {arm.expert!r} is not valid; choose one of {sorted(experts)}")
+            if arm.player is not None and arm.player not in PLAYERS:
+                raise ValueError(f"arm {arm.name!r}: player {arm.player!r} is not valid; choose one of {list(PLAYERS)}")
             try:
                 arm.blindfold_for(facts).steps(facts.name)  # a blindfold that does not fit the game: refused now
             except ValueError as err:
@@ -163,6 +171,13 @@ class ExperimentConfig:
         if not self.seeds:
             raise ValueError("seeds must list at least one training seed")
 
+    def expert_for(self, arm: ArmConfig) -> ExpertConfig:
+        """The expert config an arm records with: its type, and for a scripted one how it plays."""
+        cls = ExpertConfig.get_choice_class(arm.expert)
+        if issubclass(cls, ScriptedExpertConfig):
+            return cls(player=arm.player or self.expert_player)
+        return cls()
+
     @property
     def facts(self) -> GameFacts:
         """What the experiment knows about its game: its env config's ``facts``."""
@@ -194,7 +209,12 @@ LEGACY_ENV_FIELDS = {"distribution_mode": "distribution_mode", "train_levels": "
 def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
     """A saved experiment config in today's form: one written before the env was nested (``game`` and the
     mirrored fields above) gets the ``env`` those stood for, with every other env field at its default as it
-    was then, so old experiment folders resume (``resume.check_resume``) and report (``env_from_config``)."""
+    was then, and one written before ``expert_player`` existed recorded with the optimal experts; so old
+    experiment folders resume (``resume.check_resume``) and report (``env_from_config``)."""
+    if "expert_player" not in config:  # written before the experts had a human-like player: optimal ones
+        arms = [a if not isinstance(a, Mapping) or "player" in a else {**a, "player": None}
+                for a in config.get("arms", [])]
+        config = {**config, "expert_player": "optimal", **({"arms": arms} if "arms" in config else {})}
     if "game" not in config:
         return dict(config)
     cls = env_class(config["game"])

@@ -122,6 +122,7 @@ def _arm_result(cfg: ExperimentConfig, arm: Any, out: Path, root: Path, runs: di
     return ArmResult(
         expert=arm.expert, radius=arm.radius, noise=arm.noise, dataset=str(root),
         demonstrations=demos["episodes"], demo_success=demos["success"], exploration=demos["summary"],
+        distinct_per_level=demos["distinct_per_level"],
         train_steps=(steps or {}).get(arm.name, max(all_steps) if all_steps else None),
         final_step=max(all_steps) if all_steps else None,
         selected_steps=[selected[sd] for sd in seeds],
@@ -204,22 +205,24 @@ def markdown(results: Results) -> str:
     facts = env.facts
     title = f"## {results.preset}: {env.suites_text()}"
     what = (f"Score = {facts.score_text} {_training(cfg)}, mean ± std over {len(cfg['seeds'])} seeds, "
-            f"{cfg['eval_episodes']} {facts.episodes_text}.{facts.exploration_text}")
+            f"{cfg['eval_episodes']} {facts.episodes_text}.{facts.exploration_text}"
+            f"{_players(cfg)}")
     lines = [
         title, "", what, "",
-        "| arm | demos | expert success | demo steps | coverage | entropy (bits) | train score | unseen score |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| arm | demos | expert success | demo steps | distinct per level | coverage | entropy (bits) | train score "
+        "| unseen score |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for name, a in results.arms.items():
         ex = a.exploration
         tr, un = a.final[train], a.final[unseen]
         lines.append(
             f"| {name} | {a.demonstrations} | {a.demo_success:.1%} | {ex['steps'][0]:.1f} ± {ex['steps'][1]:.1f} | "
-            f"{ex['coverage'][0]:.3f} | {ex['entropy'][0]:.2f} | {tr[0]:.2f} ± {tr[1]:.2f} | {un[0]:.2f} ± {un[1]:.2f} |"
+            f"{'' if a.distinct_per_level is None else f'{a.distinct_per_level:.2f}'} | {ex['coverage'][0]:.3f} | {ex['entropy'][0]:.2f} | {tr[0]:.2f} ± {tr[1]:.2f} | {un[0]:.2f} ± {un[1]:.2f} |"
         )
     for name, b in results.baselines.items():
         tr, un = b.final[train], b.final[unseen]
-        lines.append(f"| {name} (baseline, untrained) | | | | | | {tr[0]:.2f} ± {tr[1]:.2f} | {un[0]:.2f} ± {un[1]:.2f} |")
+        lines.append(f"| {name} (baseline, untrained) | | | | | | | {tr[0]:.2f} ± {tr[1]:.2f} | {un[0]:.2f} ± {un[1]:.2f} |")
     lines += _per_shape_table(results)
     lines += ["", "Selected checkpoints (best on the training suite, per seed): " + "; ".join(
         f"{name} {a.selected_steps} of {a.train_steps}" for name, a in results.arms.items()) + "."]
@@ -235,6 +238,12 @@ def markdown(results: Results) -> str:
             lines[-1] += (f" **The {clone} clone is not above the best baseline ({results.best_baseline}) on "
                           f"{where}.**")
     return "\n".join(lines)
+
+
+def _players(cfg: dict[str, Any]) -> str:
+    """The scripted experts' player where it is not the optimal one (older configs have none: optimal)."""
+    player = cfg.get("expert_player", "optimal")
+    return "" if player == "optimal" else f" Scripted experts: the {player} players (--expert_player={player})."
 
 
 def _training(cfg: dict[str, Any]) -> str:

@@ -70,6 +70,7 @@ class ArmResult:
     frames: int
     curve_epochs: list[float]
     stopped_at: list[int | None] = field(default_factory=list)  # per seed: the step a plateau stopped it at
+    distinct_per_level: float | None = None  # distinct demonstrations per level (None: results before it was kept)
 
 
 @dataclass

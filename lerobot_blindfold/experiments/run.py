@@ -41,7 +41,6 @@ from lerobot_blindfold.experiments.config import (
 from lerobot_blindfold.experiments.launch import Job, child_preexec, run_jobs
 from lerobot_blindfold.experiments.presets import parse_args
 from lerobot_blindfold.experiments.resume import AccumulatedTimings, check_resume, earlier_timings
-from lerobot_blindfold.experts.config import ExpertConfig
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
 from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock, os_error_line
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
@@ -69,7 +68,7 @@ class Experiment:
     def record(self, arm: ArmConfig, episodes_per_level: int) -> Path:
         root = self.dataset_dir(arm)
         blindfold = self.blindfold(arm)
-        expert = ExpertConfig.get_choice_class(arm.expert)()
+        expert = self.cfg.expert_for(arm)
         cfg = RecordConfig(
             env=self.cfg.env, expert=expert, blindfold=blindfold,
             dataset=RecordDatasetConfig(repo_id=f"local/{root.name}", root=str(root),

@@ -23,11 +23,12 @@ import itertools
 import math
 from collections import deque
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from .base import Expert
+from .boltzmann import boltzmann_choice, check_beta, distance_field
 from .heist_perception import HeistPerception
 
 Cell = tuple[int, int]
@@ -116,13 +117,55 @@ class Steering:
         return action_index(int(ix) - 1, int(iy) - 1)
 
 
+class CellChooser:
+    """The human-like heist player's route: on entering a cell it draws the neighbour to head for, Boltzmann-
+    rational in 1 + that neighbour's distance to the target, and keeps it until it stands in another cell (heist
+    moves a fraction of a cell per step, so a choice per step would only jitter)."""
+
+    def __init__(self, beta: float) -> None:
+        self.beta = beta
+        self.reset(np.random.default_rng(0))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.at: Cell | None = None
+        self.towards: Cell | None = None
+
+    def path(self, me: Cell, targets: set[Cell], passable: Callable[[Cell], bool], w: int) -> list[Cell] | None:
+        """``[me, chosen neighbour, ...]``: the chosen step, then a shortest path from it; None if no target can
+        be reached."""
+        grid = np.array([[passable((x, y)) for x in range(w)] for y in range(w)])
+        dist = distance_field(grid, targets)
+        if me in targets:
+            return [me]
+        if not np.isfinite(dist[me[1], me[0]]):
+            return None
+        if self.at != me or self.towards is None or not np.isfinite(dist[self.towards[1], self.towards[0]]):
+            options = [(me[0] + dx, me[1] + dy) for dx, dy in STEPS]
+            options = [c for c in options if 0 <= c[0] < w and 0 <= c[1] < w and (passable(c) or c in targets)]
+            costs = np.array([1.0 + dist[c[1], c[0]] for c in options])
+            self.at, self.towards = me, options[boltzmann_choice(self.rng, costs, self.beta)]
+        rest = bfs_cells(self.towards, targets, passable) or [self.towards]
+        return [me, *rest]
+
+
 class InformedHeistExpert(Expert):
-    """Reads the level state and takes shortest paths: key 0, door 0, key 1, ..., then the gem."""
+    """Reads the level state and takes shortest paths: key 0, door 0, key 1, ..., then the gem. ``beta=None``:
+    optimally; a number: the human-like player, its route drawn cell by cell (``CellChooser``)."""
 
     privileged = True
+    HUMANLIKE_BETA: ClassVar[float] = 0.62
+    """Calibrated so that its steps are the optimal player's x 2.04, the paper's sighted maze people over a
+    shortest path (28.6 / 14.0 steps; the paper has no heist figure; README)."""
 
-    def __init__(self) -> None:
+    def __init__(self, beta: float | None = None) -> None:
         self.steering = Steering()
+        self.beta = check_beta(beta)
+        self.chooser = None if self.beta is None else CellChooser(self.beta)
+
+    def reset(self, seed: int) -> None:
+        if self.chooser is not None:
+            self.chooser.reset(np.random.default_rng(seed))
 
     def act(self, view: dict[str, np.ndarray], env: Any | None = None) -> int:
         if env is None:
@@ -142,7 +185,10 @@ class InformedHeistExpert(Expert):
 
         pos = (float(core.agent_x[0]), float(core.agent_y[0]))
         start = (int(math.floor(pos[0])), int(math.floor(pos[1])))
-        path = bfs_cells(start, {target}, passable)
+        if self.chooser is not None:
+            path = self.chooser.path(start, {target}, passable, w)
+        else:
+            path = bfs_cells(start, {target}, passable)
         if path is None:
             raise RuntimeError(f"no path from {start} to {target}; the level breaks heist's key order")
         return self.steering.act(pos, (float(core.agent_vx[0]), float(core.agent_vy[0])), path)
@@ -155,16 +201,25 @@ class BlindfoldedHeistExpert(Expert):
     of one level differ while each stays reproducible.
     """
 
+    HUMANLIKE_BETA: ClassVar[float] = 1.05
+    """Calibrated so that its steps are the optimal explorer's x 1.20, the paper's blindfolded maze people over
+    our optimal maze explorer (51.6 / 43.1 steps; the paper has no heist figure; README)."""
+
     def __init__(
-        self, distribution_mode: str = "easy", use_backgrounds: bool = True, use_monochrome_assets: bool = False
+        self, distribution_mode: str = "easy", use_backgrounds: bool = True, use_monochrome_assets: bool = False,
+        beta: float | None = None,
     ) -> None:
         self.perception = HeistPerception(distribution_mode, use_backgrounds, use_monochrome_assets)
         self.w = self.perception.w
         self.steering = Steering()
+        self.beta = check_beta(beta)
+        self.chooser = None if self.beta is None else CellChooser(self.beta)
         self.reset(0)
 
     def reset(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
+        if self.chooser is not None:
+            self.chooser.reset(np.random.default_rng([seed, 1]))  # its own stream: the optimal draws stay as they were
         self.map = np.full((self.w, self.w), UNKNOWN, np.int8)  # [y, x]
         self.lock_theme = np.full((self.w, self.w), -1, np.int8)
         self.keys: dict[int, Cell] = {}  # theme -> cell, keys seen lying and not picked up
@@ -228,6 +283,8 @@ class BlindfoldedHeistExpert(Expert):
                 self.held.add(theme)
                 del self.keys[theme]
                 self.item_px[self.item_px == theme] = -1
+        if self.chooser is not None:
+            return self._humanlike(me, pos, vel)
         order = [STEPS[i] for i in self.rng.permutation(len(STEPS))]
         path = None
         if self.gem is not None:
@@ -242,4 +299,22 @@ class BlindfoldedHeistExpert(Expert):
         if path is None:  # nothing reachable is left to explore: forget what was stood on and look again
             self.done.clear()
             return action_index(*[(-1, 0), (0, -1), (0, 1), (1, 0)][int(self.rng.integers(4))])
+        return self.steering.act(pos, vel, path)
+
+    def _humanlike(self, me: Cell, pos: tuple[float, float], vel: tuple[float, float]) -> int:
+        """The optimal explorer's targets in its order (the gem, a key, the frontier), reached by the chooser."""
+        assert self.chooser is not None
+        path = None
+        if self.gem is not None:
+            path = self.chooser.path(me, {self.gem}, self._passable, self.w)
+        for theme in sorted(self.keys):
+            if path is None:
+                path = self.chooser.path(me, {self.keys[theme]}, self._passable, self.w)
+        if path is None:
+            frontier = self._frontier()
+            if frontier:
+                path = self.chooser.path(me, frontier, self._passable, self.w)
+        if path is None:
+            self.done.clear()
+            return action_index(*STEPS[int(self.rng.integers(4))])
         return self.steering.act(pos, vel, path)

@@ -9,7 +9,7 @@ it has seen, and walks to the nearest unexplored frontier until the cheese comes
 from __future__ import annotations
 
 from collections import deque
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -17,6 +17,7 @@ from lerobot_blindfold.procgen import qtblit
 from lerobot_blindfold.procgen.maze import WORLD_DIMS
 
 from .base import Expert
+from .boltzmann import boltzmann_choice, check_beta, distance_field
 
 # Procgen indices of the four maze moves, and their (dx, dy) with y up.
 MOVES: dict[int, tuple[int, int]] = {1: (-1, 0), 3: (0, -1), 5: (0, 1), 7: (1, 0)}
@@ -50,10 +51,33 @@ def bfs_path(passable, start: tuple[int, int], goals: set[tuple[int, int]], orde
     return None
 
 
+def humanlike_move(rng: np.random.Generator, beta: float, dist: np.ndarray, me: tuple[int, int],
+                   blocked) -> int:
+    """A Boltzmann-rational maze move: cost-to-go 1 + the distance left from where the move leads (a blocked
+    move stays put), drawn with probability proportional to exp(-beta x cost)."""
+    costs = []
+    for dx, dy in MOVES.values():
+        nxt = (me[0] + dx, me[1] + dy)
+        x, y = me if blocked(nxt) else nxt
+        costs.append(1.0 + dist[y, x])
+    return list(MOVES)[boltzmann_choice(rng, np.array(costs), beta)]
+
+
 class InformedMazeExpert(Expert):
-    """Reads the level (walls, agent, cheese) and takes the shortest path: unique in a perfect maze."""
+    """Reads the level (walls, agent, cheese). ``beta=None``: takes the shortest path (unique in a perfect maze);
+    a number: the human-like player, each move Boltzmann-rational in its distance to the cheese."""
 
     privileged = True
+    HUMANLIKE_BETA: ClassVar[float] = 1.1
+    """The beta calibrated to the paper's sighted people (28.6 steps per maze demonstration; README)."""
+
+    def __init__(self, beta: float | None = None) -> None:
+        self.beta = check_beta(beta)
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self._field: tuple[tuple[int, int], bytes, np.ndarray] | None = None  # (goal, walls, distances)
 
     def act(self, view: dict[str, np.ndarray], env: Any | None = None) -> int:
         if env is None:
@@ -64,6 +88,11 @@ class InformedMazeExpert(Expert):
         def passable(c: tuple[int, int]) -> bool:
             return 0 <= c[0] < w and 0 <= c[1] < w and not walls[c[1], c[0]]
 
+        if self.beta is not None:
+            goal, key = env.goal_cell(), walls.tobytes()
+            if self._field is None or self._field[:2] != (goal, key):  # one level per episode: computed once
+                self._field = (goal, key, distance_field(~walls, [goal]))
+            return humanlike_move(self.rng, self.beta, self._field[2], env.agent_cell(), lambda c: not passable(c))
         path = bfs_path(passable, env.agent_cell(), {env.goal_cell()}, list(MOVES))
         if not path:
             raise RuntimeError("no path to the cheese; the level is not a perfect maze")
@@ -192,15 +221,22 @@ def _pad(lists: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 class BlindfoldedMazeExpert(Expert):
     """Explores from the blindfolded view only: nearest frontier first, then straight to the cheese.
 
-    Ties between equally near frontiers are broken by a per-episode seeded RNG, so repeated demonstrations
-    of one level differ (as different people's would) while each stays reproducible.
+    ``beta=None``: the optimal explorer; ties between equally near frontiers are broken by a per-episode seeded
+    RNG, so repeated demonstrations of one level differ while each stays reproducible. A number: the human-like
+    player, each move Boltzmann-rational in the distance (through cells it knows are open) to what it heads for,
+    the cheese once seen, else the nearest frontier; a step into an unknown cell reaches the frontier.
     """
 
+    HUMANLIKE_BETA: ClassVar[float] = 2.5
+    """The beta calibrated to the paper's blindfolded people (51.6 steps per maze demonstration; README)."""
+
     def __init__(
-        self, distribution_mode: str = "easy", use_backgrounds: bool = True, use_monochrome_assets: bool = False
+        self, distribution_mode: str = "easy", use_backgrounds: bool = True, use_monochrome_assets: bool = False,
+        beta: float | None = None,
     ) -> None:
         self.perception = MazePerception(WORLD_DIMS[distribution_mode], use_backgrounds, use_monochrome_assets)
         self.w = self.perception.w
+        self.beta = check_beta(beta)
         self.rng = np.random.default_rng(0)
         self.reset(0)
 
@@ -221,12 +257,17 @@ class BlindfoldedMazeExpert(Expert):
         me = seen["agent"]
         if self.last is not None and self.last[0] == me:  # the move was blocked: that cell is a wall
             dx, dy = MOVES[self.last[1]]
-            self.map[me[1] + dy, me[0] + dx] = WALL
+            if 0 <= me[0] + dx < self.w and 0 <= me[1] + dy < self.w:  # (the border is a wall already)
+                self.map[me[1] + dy, me[0] + dx] = WALL
         for (x, y), kind in seen["cells"].items():
             if self.map[y, x] != WALL or kind == WALL:
                 self.map[y, x] = kind
         if seen["cheese"] is not None:
             self.cheese = seen["cheese"]
+        if self.beta is not None:
+            action = self._humanlike(me)
+            self.last = (me, action)
+            return action
         order = list(self.rng.permutation(list(MOVES)))
         passable = lambda c: self._known(c) == OPEN  # noqa: E731
         path = None
@@ -249,3 +290,21 @@ class BlindfoldedMazeExpert(Expert):
             action = int(path[0])
         self.last = (me, action)
         return action
+
+    def _humanlike(self, me: tuple[int, int]) -> int:
+        open_ = self.map == OPEN
+        goals = [self.cheese] if self.cheese is not None else []
+        dist = distance_field(open_, goals) if goals else None
+        if dist is None or not np.isfinite(dist[me[1], me[0]]):  # no known way to the cheese: explore
+            padded = np.pad(self.map, 1, constant_values=WALL)
+            unknown_next = (
+                (padded[:-2, 1:-1] == UNKNOWN) | (padded[2:, 1:-1] == UNKNOWN)
+                | (padded[1:-1, :-2] == UNKNOWN) | (padded[1:-1, 2:] == UNKNOWN)
+            )
+            ys, xs = np.nonzero(open_ & unknown_next)
+            dist = distance_field(open_, zip(xs.tolist(), ys.tolist(), strict=True))
+            dist = np.where(self.map == UNKNOWN, 0.0, dist)  # stepping into the unknown is exploring
+        if not np.isfinite(dist[me[1], me[0]]):  # nothing known is left to explore: any move not into a wall
+            dist = np.where(self.map == WALL, np.inf, 0.0)
+            dist[me[1], me[0]] = 1.0
+        return humanlike_move(self.rng, self.beta, dist, me, lambda c: self._known(c) == WALL)

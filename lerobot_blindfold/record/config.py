@@ -75,16 +75,31 @@ def describe(cfg: RecordConfig, source: Source) -> dict[str, Any]:
 def as_applied(description: dict[str, Any], game: str) -> dict[str, Any]:
     """``description`` with its blindfold as the recording applies it in ``game`` (``envs.configs.game_blindfold``),
     for a resume to compare: a local view written without a radius (the game's own) and one with the game's radius
-    written out record the same frames, so either resumes the other. (An experiment's blindfolded arm wrote None
+    written out record the same frames, so either resumes the other; likewise an expert written before it had a
+    ``player`` and the optimal player. (An experiment's blindfolded arm wrote None
     before the games' radii moved into their facts, and writes the radius since.) A blindfold this version cannot
     build is compared as written."""
-    spec = description.get("blindfold")
+    return {**description, "expert": _expert_as_applied(description.get("expert")),
+            "blindfold": _blindfold_as_applied(description.get("blindfold"), game)}
+
+
+def _blindfold_as_applied(spec: Any, game: str) -> Any:
     try:
         kind = BlindfoldConfig.get_choice_class(spec["type"])
         blindfold = game_blindfold(kind(**{k: v for k, v in spec.items() if k != "type"}), game)
     except (KeyError, TypeError, ValueError):
-        return description
-    return {**description, "blindfold": {"type": blindfold.type, **asdict(blindfold)}}
+        return spec
+    return {"type": blindfold.type, **asdict(blindfold)}
+
+
+def _expert_as_applied(spec: Any) -> Any:
+    """An expert with every field this version has: one recorded before a field existed (``player``, ``beta``
+    before the human-like players) recorded as that field's default (the optimal player)."""
+    try:
+        expert = ExpertConfig.get_choice_class(spec["type"])(**{k: v for k, v in spec.items() if k != "type"})
+    except (KeyError, TypeError, ValueError):
+        return spec
+    return {"type": expert.type, **asdict(expert)}
 
 
 def first_difference(ours: Any, theirs: Any, path: str = "") -> tuple[str, Any, Any] | None:

@@ -231,6 +231,21 @@ class Recorder:
                 "success": success, "length": len(frames), "return": total}
         return arrays, info
 
+    def demonstrations(self, specs: Any = None) -> Any:
+        """Play planned episodes (default: the whole plan) exactly as a recording would, writing nothing: yields
+        ``(spec, arrays, info)``, the dataset's rows and the episode's meta row (calibration, tests)."""
+        expert = self.cfg.expert.build(self.game, self.cfg.env.gym_kwargs)
+        env = self.source.make_env()
+        try:
+            for spec in self.plan if specs is None else specs:
+                result = self._episode(env, expert, self.blindfold, spec)
+                if result is None:
+                    return
+                yield spec, *result
+        finally:
+            expert.close()
+            env.close()
+
     def run(self) -> dict[str, Any]:
         """Record the plan. Every check comes before the first file: a refusal leaves the file system as it was
         (no dataset, no lock file, no folder made on the way to --dataset.root)."""

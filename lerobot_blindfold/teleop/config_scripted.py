@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from lerobot.teleoperators.config import TeleoperatorConfig
 
 SCRIPTED_EXPERTS = ("informed", "blindfolded", "random")
+PLAYERS = ("optimal", "humanlike")  # experts.config.PLAYERS (a config module imports no expert code)
 
 
 @TeleoperatorConfig.register_subclass("blindfold_scripted")
@@ -17,9 +18,15 @@ class BlindfoldScriptedTeleopConfig(TeleoperatorConfig):
 
     expert: str = "blindfolded"
     """"informed" (reads the level), "blindfolded" (explores what it is shown) or "random"."""
+    player: str = "optimal"
+    """How "informed" and "blindfolded" play (``--expert.player`` of the recorder): "optimal" or "humanlike"."""
     seed: int = 0
     """Base seed of the expert's per-episode randomness."""
 
     def __post_init__(self) -> None:
         if self.expert not in SCRIPTED_EXPERTS:
             raise ValueError(f"--teleop.expert={self.expert!r} is not valid; choose one of {list(SCRIPTED_EXPERTS)}")
+        if self.player not in PLAYERS:
+            raise ValueError(f"--teleop.player={self.player!r} is not valid; choose one of {list(PLAYERS)}")
+        if self.player != "optimal" and self.expert == "random":
+            raise ValueError("--teleop.player sets how informed and blindfolded play; the random expert has none")

@@ -15,7 +15,7 @@ from typing import Any
 from lerobot.teleoperators.teleoperator import Teleoperator
 
 from lerobot_blindfold.experts.base import Expert
-from lerobot_blindfold.experts.config import ExpertConfig
+from lerobot_blindfold.experts.config import ExpertConfig, ScriptedExpertConfig
 from lerobot_blindfold.record.sources import episode_seed
 
 from .config_scripted import BlindfoldScriptedTeleopConfig
@@ -59,7 +59,8 @@ class BlindfoldScriptedTeleop(Teleoperator):
         pass
 
     def _build(self, frame: OperatorFrame) -> Expert:
-        cfg = ExpertConfig.get_choice_class(self.config.expert)()
+        kind = ExpertConfig.get_choice_class(self.config.expert)
+        cfg = kind(player=self.config.player) if issubclass(kind, ScriptedExpertConfig) else kind()
         expert = cfg.build(frame.game, frame.env_options)
         if expert.needs_render:
             LINK.request_render()
