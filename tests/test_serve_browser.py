@@ -93,7 +93,8 @@ def test_a_participant_in_chromium_consents_plays_two_episodes_and_the_datasets_
                                                                                               browser) -> None:
     from selenium.webdriver.support.ui import WebDriverWait
 
-    study = make_study(participants=1, max_steps=LIMIT, games=[{"game": "maze", "levels": "123457:123458"}])
+    study = make_study(participants=1, max_steps=LIMIT, games=[{"game": "maze", "levels": "123457:123458"}],
+                       levels="masked_first")  # one person, one level: masked, then unmasked
     wait = WebDriverWait(browser, WAIT_S)
     visible = lambda name: browser.find_element("id", name).is_displayed()  # noqa: E731
     plan = plan_for(study, 0)
@@ -110,6 +111,9 @@ def test_a_participant_in_chromium_consents_plays_two_episodes_and_the_datasets_
         for k, ep in enumerate(plan):
             wait.until(lambda d: visible("card") and d.find_element("id", "next-button").is_displayed())
             assert ep.condition in browser.find_element("id", "card-text").text
+            if k > 0:  # the last episode is saved: its "Saving…" is gone
+                assert "Out of steps." in browser.find_element("id", "card-text").text
+                assert browser.find_element("id", "message").text == ""
             browser.find_element("id", "next-button").click()
             env = MazeEnv(render_mode="rgb_array")
             env.reset(options={"level_seed": ep.level})

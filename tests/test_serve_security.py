@@ -1,7 +1,9 @@
 """The collection server's security points, each a request that must be refused: the organiser's pages need the
 organiser's token; no endpoint serves a file, a raw frame or another participant's data, and no path comes from
-a client; joining needs a POST and a free place; malformed, out-of-turn, oversized and flooding messages get an
-error (or, past the transport's limit, a close) and the session survives; the server binds 127.0.0.1 unless told."""
+a client; joining needs a POST (a HEAD takes no place) and a free place; malformed messages of any shape,
+out-of-turn, oversized and flooding ones get an error (or, past the transport's limit, a close) and the session
+survives; the server binds 127.0.0.1 unless told. Connections: ``test_serve_connections.py``; personal
+invitations: ``test_serve_invitations.py``."""
 
 from __future__ import annotations
 
@@ -34,6 +36,9 @@ def test_the_organiser_pages_need_the_organiser_token(srv) -> None:
         assert status(f"{srv.url}{path}?token={good}") == 200
         assert status(f"{srv.url}{path}", headers={"Authorization": f"Bearer {good}"}) == 200
     assert status(f"{srv.url}/organiser/flush", "POST") == 401
+    assert status(f"{srv.url}/organiser/invitations", "POST", data=b"count=3") == 401
+    assert status(f"{srv.url}/organiser/invitations?token={participant}", "POST", data=b"count=3") == 401
+    assert srv.server.participants.invitations == []
     assert status(f"{srv.url}/organiser/flush?token={participant}", "POST") == 401
     assert status(f"{srv.url}/organiser/flush", "POST", {"Authorization": f"Bearer {good}",
                                                          "Accept": "application/json"}) == 200
@@ -46,15 +51,16 @@ def test_no_endpoint_serves_files_raw_frames_or_another_participants_data(srv) -
     for path in ("/static/../study.json", "/static/%2e%2e/secrets.json", "/secrets.json", "/study.json",
                  "/participants.json", "/data/maze_masked/meta/info.json", "/static/server.py",
                  "/static/participant.js/..%2f..%2fserver.py", f"/p/{token}/../../secrets.json",
-                 "/p/not-a-token", f"/p/{token[:-1]}x", "/join/wrong", "/frames/0", "/organiser/../secrets.json"):
+                 "/p/not-a-token", f"/p/{token[:-1]}x", "/join/wrong", f"/i/{token}", "/i/not-a-token", "/frames/0", "/organiser/../secrets.json"):
         assert status(f"{srv.url}{path}") == 404, path
     assert status(f"{srv.url}/p/{token}") == 200
     js = urllib.request.urlopen(f"{srv.url}/static/participant.js")
     assert js.headers["Content-Security-Policy"].startswith("default-src 'none'")
     assert js.headers["Referrer-Policy"] == "no-referrer"
     routes = {getattr(r, "path", None) for r in srv.server.app().app.routes}
-    assert routes == {"/", "/join/{token}", "/p/{token}", "/organiser", "/organiser/progress.json",
-                      "/organiser/flush", "/static/participant.js", "/static/style.css", "/ws/{token}"}
+    assert routes == {"/", "/join/{token}", "/i/{token}", "/p/{token}", "/organiser", "/organiser/progress.json",
+                      "/organiser/flush", "/organiser/invitations", "/static/participant.js", "/static/style.css",
+                      "/ws/{token}"}
     for bad in ("not-a-token", token[:-1] + ("x" if token[-1] != "x" else "y")):
         with pytest.raises(InvalidStatus) as refused:
             Client(srv, bad)
@@ -65,7 +71,7 @@ def test_no_endpoint_serves_files_raw_frames_or_another_participants_data(srv) -
 
 
 def test_joining_needs_a_post_and_a_place(tmp_path: Path) -> None:
-    with ServerThread(make_study(participants=1), tmp_path / "s") as srv:
+    with ServerThread(make_study(participants=1, levels="masked_first"), tmp_path / "s") as srv:
         join = f"{srv.url}/join/{srv.server.participants.join_token}"
         assert status(join) == 200 and status(join) == 200
         assert srv.server.participants.all == []  # a link preview (GET) takes no place
@@ -175,3 +181,66 @@ def test_a_participant_sees_only_their_own_game(srv) -> None:
     assert (hello["pid"], hello["state"], hello["progress"]["done"]) == ("p001", "consent", 0)
     with pytest.raises(TimeoutError):  # nothing of the first participant's game follows
         b.recv(timeout=1)
+
+
+def test_only_a_post_enrols_a_head_or_any_other_method_takes_no_place(tmp_path: Path) -> None:
+    """Link previewers and mail scanners send HEAD: it must see the landing page, not take a place."""
+    with ServerThread(make_study(participants=2), tmp_path / "s") as srv:
+        join = f"{srv.url}/join/{srv.server.participants.join_token}"
+        assert status(join, "HEAD") == 200 and status(join, "GET") == 200
+        for method in ("OPTIONS", "PUT", "DELETE", "PATCH"):
+            assert status(join, method, data=b"") == 405, method
+        assert srv.server.participants.all == []
+        assert not (srv.server.out / "participants.json").exists()  # nothing written either
+        assert status(join, "POST", data=b"") == 200 and len(srv.server.participants.all) == 1
+
+
+# Messages a stranger's script may send: each must get an error frame, and the session goes on.
+NASTY = [
+    '{"type": ["move"]}', '{"type": {}}', '{"type": null}', '{"type": 7}', '{"type": true}', "{}", '""', "null",
+    '{"type": "move", "move": "up", "seq": %s, "lat": 1%s}' % ("{seq}", "0" * 400),  # a 400-digit latency
+    '{"type": "move", "move": "up", "seq": 1%s}' % ("0" * 400), '{"type": "move", "move": "up", "seq": -1}',
+    '{"type": "move", "move": "up", "seq": 1.0}', '{"type": "move", "move": ["up"], "seq": {seq}}',
+    '{"type": "move", "move": {"up": 1}, "seq": {seq}}', '{"type": "move", "move": null, "seq": {seq}}',
+    '{"type": "move", "move": "up", "seq": {seq}, "lat": 1e999}', '{"type": "move", "move": "up", "seq": {seq}, '
+    '"lat": "5"}', '{"type": "move", "move": "up", "seq": {seq}, "lat": [5]}', '{"type": "redo", "seq": [1]}',
+    '{"type": "consent", "version": ["v7"]}', '{"type": "consent", "version": {"v": 7}}',
+    '{"type": "next", "%s": 1}' % ("k" * 300), "[" * 500 + "]" * 500, '{"type": "ack", "seq": 0, "lat": -1e308}',
+    '{"type": "move", "move": "\\ud800", "seq": {seq}}',
+]
+
+
+def test_messages_of_any_shape_get_an_error_frame_and_the_connection_stays(srv) -> None:
+    from lerobot_blindfold.serve.protocol import ProtocolError, parse
+
+    c = Client(srv, enrol(srv))
+    header, _ = c.start()
+    for text in NASTY:
+        text = text.replace("{seq}", str(header["seq"]))
+        try:  # the parser itself: a message or a ProtocolError, never another exception
+            parse(text)
+        except ProtocolError:
+            pass
+        c.ws.send(text)
+        answer = c.recv()
+        assert isinstance(answer, dict) and answer["type"] == "error", (text[:60], answer)
+    c.send(type="move", move="up", seq=header["seq"])  # the same connection, the same episode, the same frame
+    header, _ = c.frame()
+    assert header["step"] == 1
+
+
+def test_the_parser_raises_nothing_but_a_protocol_error_for_any_value_of_any_field() -> None:
+    from lerobot_blindfold.serve.protocol import SCHEMAS, ProtocolError, parse
+
+    values = [None, True, False, 0, -1, 7, 10**400, -(10**400), 1.5, 1e308, "", "up", "x" * 50, [], ["up"], {},
+              {"a": [1]}, [[[]]]]
+    valid = {"move": "up", "seq": 1, "lat": 2.5, "version": "v7"}
+    for kind in [*SCHEMAS, None, 3, ["move"], {"type": "move"}]:
+        schema = SCHEMAS.get(kind, {}) if isinstance(kind, str) else {}
+        for name in ["type", *schema]:
+            for value in values:
+                msg = {"type": kind, **{f: valid[f] for f in schema}, name: value}
+                try:
+                    parse(json.dumps(msg))
+                except ProtocolError:
+                    pass

@@ -311,10 +311,11 @@ class ServerProcess:
     (``start()`` again) listens on the same port, so the bots' links stay valid, as a restarted study's would.
     ``with ServerProcess(...) as server`` kills a server still running at the end (a failed test leaves none)."""
 
-    def __init__(self, study_file: str, out: str, workers: int = 2) -> None:
+    def __init__(self, study_file: str, out: str, workers: int = 2, nofile: int | None = None) -> None:
         self.args = [sys.executable, "-m", "lerobot_blindfold.serve.cli", f"--study={study_file}", f"--out={out}",
                      "--port=0", f"--workers={workers}"]
         self.out = Path(out)
+        self.nofile = nofile  # the server's descriptor limit (ulimit -n); None: this process's
         self.proc: subprocess.Popen | None = None
 
     def __enter__(self) -> ServerProcess:
@@ -329,7 +330,8 @@ class ServerProcess:
         info.unlink(missing_ok=True)
         self.log_path = self.out.parent / f"{self.out.name}.serve.log"
         self.log = open(self.log_path, "ab")
-        self.proc = subprocess.Popen(self.args, stdout=self.log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen(self.args, stdout=self.log, stderr=subprocess.STDOUT,
+                                     preexec_fn=None if self.nofile is None else self._limit_descriptors)
         deadline = time.monotonic() + timeout_s
         while not info.exists():
             if self.proc.poll() is not None or time.monotonic() > deadline:
@@ -350,6 +352,11 @@ class ServerProcess:
                     self.proc.kill()
                     raise RuntimeError(f"the server did not answer; see {self.log.name}") from None
                 time.sleep(0.05)
+
+    def _limit_descriptors(self) -> None:  # in the child, before it runs the server
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_NOFILE, (self.nofile, resource.getrlimit(resource.RLIMIT_NOFILE)[1]))
 
     def stop(self, timeout_s: float = 600.0) -> int:
         """SIGTERM: uvicorn closes the connections, then the server appends the journal to the datasets."""

@@ -3,7 +3,8 @@
     lerobot-blindfold-serve --study=demo --out=studies/demo            # 127.0.0.1:8000
     lerobot-blindfold-serve --study=my_study.yaml --out=studies/pilot --host=0.0.0.0 --port=8443
 
-It prints the recruitment link (participants join there) and the organiser's link, and keeps serving until
+It prints the shared recruitment link (participants join there, unless the study's ``recruitment_link`` is
+false) and the organiser's link (its page issues personal single-use invitations), and keeps serving until
 Ctrl-C / SIGTERM, then writes every journaled episode into the datasets. Rerun the same command to continue a
 study (after a crash too). Plain HTTP: outside this machine, put it behind a TLS reverse proxy and pass
 ``--public-url`` so the printed links are the proxy's.
@@ -64,6 +65,12 @@ def main(argv: list[str] | None = None) -> None:
     except (DatasetBusyError, ValueError, OSError) as err:
         sock.close()
         raise SystemExit(f"error: {err}") from None
+    try:  # after open(): the cap on connections counts the descriptors the datasets hold
+        config = uvicorn_config(server.app(), server.limits)
+    except ValueError as err:
+        server.close()
+        sock.close()
+        raise SystemExit(f"error: {err}") from None
     try:
         port = sock.getsockname()[1]
         shown = f"[{args.host}]" if ":" in args.host else args.host
@@ -73,16 +80,18 @@ def main(argv: list[str] | None = None) -> None:
                             "TLS proxy", args.host)
         atomic_write_json(args.out / "serve.json", {"url": base, "pid": os.getpid(), "port": port})
         people = server.participants
+        shared = f"{base}/join/{people.join_token}" if study.recruitment_link else "off (personal invitations only)"
         print(f"lerobot-blindfold-serve: study {study.name!r}, {len(people.all)} of {study.participants} "
-              f"participants joined\n  recruitment link: {base}/join/{people.join_token}\n"
-              f"  organiser:        {base}/organiser?token={people.organiser_token}", flush=True)
+              f"participants joined\n  recruitment link: {shared}\n"
+              f"  organiser:        {base}/organiser?token={people.organiser_token} (personal invitations too)",
+              flush=True)
         # uvicorn handles SIGINT/SIGTERM itself (a graceful close of every connection), then raises the signal
         # again under the handler that was there before: ours, which ends the run here so the datasets get
         # the journal below (the default SIGTERM action would end the process on the spot).
         signal.signal(signal.SIGTERM, _stop)
         _dump_on_sigusr1(server)
         try:
-            uvicorn.Server(uvicorn_config(server.app())).run(sockets=[sock])
+            uvicorn.Server(config).run(sockets=[sock])
         except (_Stopped, KeyboardInterrupt):
             pass
     finally:

@@ -26,7 +26,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from lerobot_blindfold.envs.configs import game_blindfold
 
 from .assignment import PlannedEpisode
-from .participants import Participant, now
+from .participants import Invitation, Participant, now
 from .player import Player
 from .protocol import MOVES, ProtocolError, RateLimit, action_of, pack_frame, parse
 
@@ -41,6 +41,7 @@ MIME = {".jpg": "image/jpeg", ".png": "image/png", ".webp": "image/webp"}
 EXPECTS = {"consent": ("consent",), "ready": ("next",), "playing": ("move", "redo", "skip"), "ending": ("ack",),
            "finished": ()}
 CLOSE_TAKEN_OVER = 4001
+CLOSE_INTERNAL_ERROR = 1011  # RFC 6455: the server met a condition it did not expect
 TOO_MANY = "too many messages; slow down"
 
 
@@ -95,7 +96,8 @@ class StudyHost(Protocol):
     async def cpu(self, fn: Callable, *args: Any) -> Any: ...
     async def disk(self, fn: Callable, *args: Any) -> Any: ...
     def flush_soon(self, key: str | None = None) -> asyncio.Future: ...
-    async def enrol(self) -> str | None: ...
+    async def enrol(self, invitation: Invitation | None = None) -> str | None: ...
+    async def issue_invitations(self, labels: list[str | None]) -> list[tuple[str, Invitation]]: ...
     async def save_participants(self) -> None: ...
     def session(self, p: Participant) -> Session: ...
 
@@ -147,6 +149,10 @@ class Game:
             pass
         except Exception:  # noqa: BLE001  (a bug or a dead socket must not take the server down: log it)
             log.exception("participant %s: connection failed", p.pid)
+            try:  # a close frame, not a dropped connection: the page reconnects and the session resumes
+                await ws.close(code=CLOSE_INTERNAL_ERROR)
+            except Exception:  # noqa: BLE001  (the socket is gone already)
+                pass
         finally:
             if owed is not None:
                 owed.cancel()

@@ -41,7 +41,8 @@ def progress(server: StudyHost) -> dict[str, Any]:
             rows = [datasets.rows[k][n] for n in names if n in datasets.rows[k]]
             per[k] = {"done": len(rows), "planned": len(names), "success": _success(rows)}
         per_participant.append({
-            "pid": p.pid, "index": p.index, "consented": p.consent is not None, "connected": s.ws is not None,
+            "pid": p.pid, "index": p.index, "label": p.label, "invitation": p.invitation,
+            "consented": p.consent is not None, "connected": s.ws is not None,
             "order": [c.name for c in condition_order(study, p.index)], "datasets": per, **s.progress()})
     per_condition = []
     for g in study.games:
@@ -56,6 +57,9 @@ def progress(server: StudyHost) -> dict[str, Any]:
                 "episodes": len(kept), "success": _success(rows), "steps": _mean_std(kept, "length"),
                 "coverage": _mean_std(kept, "coverage"), "entropy": _mean_std(kept, "entropy"),
                 "latency_p99_ms": float(np.max(lat)) if lat else None, **datasets.summary(k)})
+    people = server.participants
     return {"study": study.name,
-            "participants": {"joined": len(server.participants.all), "capacity": study.participants},
+            "participants": {"joined": len(people.all), "capacity": study.participants,
+                             "invitations": len(people.invitations), "invitations_used": len(people.used()),
+                             "free_places": people.free_places, "recruitment_link": study.recruitment_link},
             "per_participant": per_participant, "per_condition": per_condition}

@@ -76,7 +76,33 @@ def _pct(x: float | None) -> str:
     return "&ndash;" if x is None else f"{x:.0%}"
 
 
-def organiser_page(progress: dict[str, Any], token: str, join_url: str) -> str:
+def invitations_page(title: str, rows: list[dict[str, str]]) -> str:
+    """New personal invitations, to print or copy: shown this once (only a hash of each link is kept)."""
+    items = "".join(f"<tr><td>{escape(r['invitation'])}</td><td>{escape(r['label'])}</td>"
+                    f"<td><code>{escape(r['link'])}</code></td></tr>" for r in rows)
+    return _page(f"{title}: invitations", f"""<main class="wide"><h1>{escape(title)}: {len(rows)} invitations</h1>
+<p>Each link enrols one person, once. They are shown only now: the server keeps a hash of each, not the link.
+Print or save this page before you leave it.</p>
+<table><tr><th>invitation</th><th>label</th><th>link</th></tr>{items}</table></main>""")
+
+
+def _recruitment(people: dict[str, Any], join_url: str | None, token: str) -> str:
+    """The organiser's recruitment section: the shared link (or that it is off) and the personal invitations."""
+    shared = (f"Shared recruitment link (anyone with it can join, into the free places): <code>{escape(join_url)}"
+              "</code>" if join_url else "The shared recruitment link is off (<code>recruitment_link: false</code>): "
+              "only personal invitations enrol.")
+    return f"""<p>{people['joined']} of {people['capacity']} participants joined; {people['invitations']}
+personal invitations issued, {people['invitations_used']} used; {people['free_places']} places free.</p>
+<p>{shared}</p>
+<form method="post" action="/organiser/invitations?token={escape(token)}"><p>Personal invitations, one
+single-use link per person: <label>how many <input name="count" type="number" min="1" size="5"></label>
+or one label per line (an external ID, such as a panel's participant ID):</p>
+<p><textarea name="labels" rows="3" cols="40"></textarea></p>
+<p><label>as <select name="format"><option value="csv">a CSV file</option><option value="html">a page to
+print</option></select></label> <button>Issue invitations</button></p></form>"""
+
+
+def organiser_page(progress: dict[str, Any], token: str, join_url: str | None) -> str:
     keys = [c["dataset"] for c in progress["per_condition"]]
     head = "".join(f"<th>{escape(k)}</th>" for k in keys)
     rows = []
@@ -84,7 +110,8 @@ def organiser_page(progress: dict[str, Any], token: str, join_url: str) -> str:
         cells = "".join(
             f"<td>{d['done']}/{d['planned']}<br><small>success {_pct(d['success'])}</small></td>"
             for d in (p["datasets"][k] for k in keys))
-        rows.append(f"<tr><td>{escape(p['pid'])}</td><td>{'yes' if p['consented'] else 'no'}</td>"
+        rows.append(f"<tr><td>{escape(p['pid'])}</td><td>{escape(p['label'] or p['invitation'] or '')}</td>"
+                    f"<td>{'yes' if p['consented'] else 'no'}</td>"
                     f"<td>{escape(' → '.join(p['order']))}</td><td>{p['done']}/{p['total']}</td>{cells}"
                     f"<td>{'online' if p['connected'] else ''}</td></tr>")
     conds = []
@@ -100,8 +127,7 @@ def organiser_page(progress: dict[str, Any], token: str, join_url: str) -> str:
     roots = " ".join(escape(c["root"]) for c in progress["per_condition"])
     body = f"""<main class="wide">
 <h1>{escape(progress['study'])}: organiser</h1>
-<p>{progress['participants']['joined']} of {progress['participants']['capacity']} participants joined.
-Recruitment link: <code>{escape(join_url)}</code></p>
+{_recruitment(progress['participants'], join_url, token)}
 <h2>Per condition</h2>
 <table><tr><th>dataset</th><th>blindfold</th><th>kept / planned</th><th>not kept</th><th>success</th>
 <th>steps</th><th>coverage</th><th>entropy (bits)</th><th>p99 latency (ms)</th><th>in the dataset</th>
@@ -110,6 +136,6 @@ Recruitment link: <code>{escape(join_url)}</code></p>
 <p>Exploration over kept episodes (coverage and visitation entropy as <code>lerobot-blindfold-metrics</code>
 computes them); success over every attempt. Offline: <code>lerobot-blindfold-metrics {roots}</code></p>
 <h2>Per participant</h2>
-<table><tr><th>participant</th><th>consent</th><th>order</th><th>progress</th>{head}<th></th></tr>
+<table><tr><th>participant</th><th>invitation</th><th>consent</th><th>order</th><th>progress</th>{head}<th></th></tr>
 {''.join(rows)}</table></main>"""
     return _page(f"{progress['study']}: organiser", body)

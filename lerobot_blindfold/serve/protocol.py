@@ -29,6 +29,7 @@ from lerobot_blindfold.ui.game_input import ARROWS, HEIST_DIAGONAL_KEYS, directi
 MAX_MESSAGE_BYTES = 1024  # the largest valid message is ~80 bytes; anything bigger is refused with an error
 TRANSPORT_MAX_BYTES = 16 * 1024  # the websocket layer closes the connection (1009) on a frame above this
 MAX_LATENCY_MS = 600_000.0
+MAX_SEQ = 2**53  # frame numbers a JavaScript number holds exactly
 MESSAGE_RATE, MESSAGE_BURST = 30.0, 60.0  # per participant: messages a second on average, and in a burst
 
 # Move names -> Procgen action indices: the pygame window's keys (ui/game_input.py) under the browser's names.
@@ -56,23 +57,32 @@ class ProtocolError(ValueError):
     """A message the server refuses; the client gets its text, the session goes on."""
 
 
+def _shown(value: Any) -> str:
+    """A client's value in an error message: its repr, cut short (a message may hold anything JSON can)."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def parse(text: str) -> dict[str, Any]:
-    """A client message, checked field by field; ProtocolError names what is wrong."""
+    """A client message, checked field by field, each value's type before any other use of it; ProtocolError
+    names what is wrong. Whatever the text, nothing else is raised."""
     if len(text.encode()) > MAX_MESSAGE_BYTES:
         raise ProtocolError(f"message of {len(text.encode())} bytes refused; the limit is {MAX_MESSAGE_BYTES}")
     try:
         msg = json.loads(text)
     except json.JSONDecodeError as err:
         raise ProtocolError(f"message is not JSON ({err.msg} at {err.pos})") from None
+    except (ValueError, RecursionError) as err:  # an integer past Python's digit limit, nesting past the stack
+        raise ProtocolError(f"message is not JSON this server reads ({str(err)[:60]})") from None
     if not isinstance(msg, dict):
         raise ProtocolError(f"message must be a JSON object, got {type(msg).__name__}")
     kind = msg.get("type")
-    if kind not in SCHEMAS:
-        raise ProtocolError(f"unknown message type {str(kind)[:40]!r}; known: {sorted(SCHEMAS)}")
+    if not isinstance(kind, str) or kind not in SCHEMAS:  # a list or an object is not hashable: type first
+        raise ProtocolError(f"unknown message type {_shown(kind)}; known: {sorted(SCHEMAS)}")
     schema = SCHEMAS[kind]
     unknown = sorted(set(msg) - set(schema) - {"type"})
     if unknown:
-        raise ProtocolError(f"{kind!r} message has unknown field(s) {[u[:40] for u in unknown]}")
+        raise ProtocolError(f"{kind!r} message has unknown field(s) {[_shown(u) for u in unknown]}")
     for name, types in schema.items():
         if name not in msg:
             if name in OPTIONAL:
@@ -81,10 +91,15 @@ def parse(text: str) -> dict[str, Any]:
             raise ProtocolError(f"{kind!r} message needs field {name!r}")
         value = msg[name]
         if isinstance(value, bool) or not isinstance(value, types):  # JSON true is not a number here
-            raise ProtocolError(f"{kind!r} field {name!r}={str(value)[:40]!r} has the wrong type")
+            raise ProtocolError(f"{kind!r} field {name!r}={_shown(value)} has the wrong type")
+    # Bounds by comparison only: it holds for an int of any size and refuses NaN (math.isfinite overflows on
+    # a 400-digit int).
+    seq = msg.get("seq")
+    if seq is not None and not 0 <= seq <= MAX_SEQ:
+        raise ProtocolError(f"'seq'={_shown(seq)} must be a frame number in [0, {MAX_SEQ}]")
     lat = msg.get("lat")
-    if lat is not None and not (math.isfinite(lat) and 0 <= lat <= MAX_LATENCY_MS):
-        raise ProtocolError(f"'lat'={lat!r} must be a duration in ms in [0, {MAX_LATENCY_MS:.0f}]")
+    if lat is not None and not 0 <= lat <= MAX_LATENCY_MS:
+        raise ProtocolError(f"'lat'={_shown(lat)} must be a duration in ms in [0, {MAX_LATENCY_MS:.0f}]")
     return msg
 
 

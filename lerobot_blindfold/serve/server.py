@@ -29,11 +29,12 @@ from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock, atom
 from lerobot_blindfold.record.sources import make_source
 
 from .assignment import plan_for
+from .connections import ConnectionLimits, uvicorn_settings
 from .datasets import StudyDatasets, env_config
 from .game import Game, Session
-from .participants import Participant, Participants
+from .participants import Invitation, Participant, Participants
 from .protocol import TRANSPORT_MAX_BYTES
-from .study import IMAGE_FORMATS, StudyConfig
+from .study import BEFORE_SETTING, IMAGE_FORMATS, StudyConfig
 from .web import make_app
 
 log = logging.getLogger("lerobot_blindfold.serve")
@@ -43,8 +44,10 @@ class StudyServer:
     """A study served from folder ``out``: ``open()`` (locks and loads it), ``app()``, ``close()`` (writes the
     journal into the datasets, lets go of the locks)."""
 
-    def __init__(self, study: StudyConfig, out: str | Path, workers: int = 2, ack_timeout_s: float = 3.0) -> None:
+    def __init__(self, study: StudyConfig, out: str | Path, workers: int = 2, ack_timeout_s: float = 3.0,
+                 limits: ConnectionLimits | None = None) -> None:
         self.study = study
+        self.limits = limits or ConnectionLimits()
         self.out = Path(out)
         self.workers = workers
         self.ack_timeout_s = ack_timeout_s
@@ -111,6 +114,12 @@ class StudyServer:
             return
         theirs = json.loads(path.read_text())
         for key in sorted(set(ours) | set(theirs)):
+            if key not in theirs and key in BEFORE_SETTING and ours[key] == BEFORE_SETTING[key]:
+                continue  # written before the setting existed, and served as this value then
+            if key not in theirs:
+                raise ValueError(f"cannot serve {self.out}: its {path.name} was written before the study setting "
+                                 f"{key!r} existed, and its plans may not follow {key}={ours[key]!r}; serve it "
+                                 "with the version that began it, or choose another --out")
             if ours.get(key, "<missing>") != theirs.get(key, "<missing>"):
                 raise ValueError(f"cannot serve {self.out}: the study's {key} is {ours.get(key, '<missing>')!r} "
                                  f"here but {theirs.get(key, '<missing>')!r} in {path}; serve the same study or "
@@ -143,14 +152,29 @@ class StudyServer:
         return future
 
     # -- participants -------------------------------------------------------------------------------
-    async def enrol(self) -> str | None:
-        """A new participant's token, or None when the study is full."""
+    async def enrol(self, invitation: Invitation | None = None) -> str | None:
+        """A new participant's token, or None: the shared link has no place left, or ``invitation`` was used."""
         async with self._join_lock:
-            added = self.participants.add()
+            added = self.participants.add(invitation)
             if added is None:
                 return None
-            await self.save_participants()  # durable before the link is handed out
+            await self.save_participants()  # durable before the link is handed out (and the invitation used)
             return added[0]
+
+    async def issue_invitations(self, labels: list[str | None]) -> list[tuple[str, Invitation]]:
+        """New personal invitations (``Participants.issue``), durable before their tokens are handed out."""
+        async with self._join_lock:
+            people = self.participants
+            before = len(people.invitations)
+            issued = people.issue(labels)
+            try:
+                await self.disk(people.save_invitations, people.invitations_snapshot())
+            except BaseException:  # not on disk: never handed out, so not issued either
+                for _, inv in issued:
+                    people.invitation_by_hash.pop(inv.token_sha256, None)
+                del people.invitations[before:]
+                raise
+            return issued
 
     async def save_participants(self) -> None:
         await self.disk(self.participants.save, self.participants.snapshot())  # writes run in order
@@ -164,18 +188,21 @@ class StudyServer:
 
 
 # -- running it -------------------------------------------------------------------------------------
-def uvicorn_config(app: Any) -> Any:
+def uvicorn_config(app: Any, limits: ConnectionLimits) -> Any:
+    """uvicorn's config for ``app``: its websocket library and limits, and ``limits`` (``connections.py``: the
+    header deadline, the idle timeout and the caps on open connections)."""
     import uvicorn
 
-    return uvicorn.Config(app, ws="websockets-sansio", ws_max_size=TRANSPORT_MAX_BYTES, ws_ping_interval=20.0,
-                          ws_ping_timeout=20.0, lifespan="off", log_level="warning",
+    return uvicorn.Config(app, ws="websockets-sansio", ws_max_size=TRANSPORT_MAX_BYTES,
+                          ws_ping_interval=20.0, ws_ping_timeout=20.0,  # a gone participant's socket closes
+                          lifespan="off", log_level="warning",
                           access_log=False,  # access logs would hold every participant's token
-                          timeout_graceful_shutdown=5)
+                          timeout_graceful_shutdown=5, **uvicorn_settings(limits))
 
 
-def bind(host: str, port: int) -> socket.socket:
+def bind(host: str, port: int, backlog: int = ConnectionLimits.backlog) -> socket.socket:
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    return socket.create_server((host, port), family=family, backlog=256)
+    return socket.create_server((host, port), family=family, backlog=backlog)
 
 
 class ServerThread:
@@ -190,10 +217,10 @@ class ServerThread:
         import uvicorn
 
         self.server.open()
-        self.sock = bind(self.host, self.port)
+        self.sock = bind(self.host, self.port, self.server.limits.backlog)
         self.port = self.sock.getsockname()[1]
         self.url = f"http://{self.host}:{self.port}"
-        self.uvicorn = uvicorn.Server(uvicorn_config(self.server.app()))
+        self.uvicorn = uvicorn.Server(uvicorn_config(self.server.app(), self.server.limits))
         self.thread = threading.Thread(target=self.uvicorn.run, kwargs={"sockets": [self.sock]}, daemon=True)
         self.thread.start()
         deadline = time.monotonic() + 30

@@ -6,9 +6,11 @@ A YAML or JSON file (or a preset name, ``demo`` or ``paper``)::
     participants: 20            # the assignment is planned for this many people
     consent_version: "2026-01"  # recorded with every episode; a participant consents to exactly this version
     order: counterbalanced      # participant k plays the conditions rotated by k (half play masked first)
+    levels: disjoint            # nobody plays a level masked after seeing it unmasked (or: masked_first)
+    recruitment_link: true      # the shared /join link enrols; false: personal invitations only
     max_steps: 500              # the authors' GUI's step limit
     games:
-      - {game: maze, levels: "0:200", repeats: 20}   # 20 demonstrations per level and condition, 20 people
+      - {game: maze, levels: "0:200", repeats: 10}   # 10 demonstrations per level and condition, 20 people
     conditions:
       - {name: masked, blindfold: {type: local_view}}
       - {name: unmasked, blindfold: {type: none}}
@@ -34,6 +36,15 @@ from lerobot_blindfold.procgen.gym_env import REDUCED_ACTIONS
 SERVED_GAMES = tuple(REDUCED_ACTIONS)
 MAZE, HEIST = SERVED_GAMES
 ORDERS = ("counterbalanced", "as_listed")
+# How a participant's levels relate across conditions; each keeps a masked level unseen before it is played
+# masked (its map is what the blindfold hides). "disjoint": each person plays a level in one condition only
+# (needs repeats x conditions <= participants); "masked_first": each person plays their levels in every
+# condition, every masked block before any unmasked one (the within-subject design, counterbalanced only
+# among the masked conditions and among the unmasked ones).
+LEVEL_RULES = ("disjoint", "masked_first")
+# Settings added after studies were first served: the value a study.json without them was served with (a
+# setting missing there that is not listed here cannot be assumed: such a folder is refused).
+BEFORE_SETTING = {"recruitment_link": True}
 IMAGE_FORMATS = {"jpeg": ".jpg", "png": ".png", "webp": ".webp"}
 NAME = re.compile(r"^[a-z][a-z0-9_]{0,31}$")  # condition and study names become dataset folder names
 
@@ -159,6 +170,12 @@ class StudyConfig:
     order: str = "counterbalanced"
     """"counterbalanced": participant k plays the conditions rotated by k (with two, half play the first one
     first); "as_listed": everyone in the listed order."""
+    levels: str = "disjoint"
+    """Which levels a person plays in which condition (``LEVEL_RULES``): "disjoint" (default: each person plays a
+    level in one condition only) or "masked_first" (every condition, masked blocks first). Either way nobody
+    plays a level masked after seeing its map unmasked."""
+    recruitment_link: bool = True
+    """Whether the shared link (``/join/<token>``) enrols; false: only the organiser's personal invitations."""
     consent_version: str = "1"
     consent_text: str = DEFAULT_CONSENT
     instructions: str = DEFAULT_INSTRUCTIONS
@@ -185,12 +202,23 @@ class StudyConfig:
             dup = sorted({x for x in items if items.count(x) > 1})
             if dup:
                 raise ValueError(f"{kind} lists {dup} more than once")
+        if self.order not in ORDERS:
+            raise ValueError(f"order={self.order!r} is not valid; choose one of {list(ORDERS)}")
+        if self.levels not in LEVEL_RULES:
+            raise ValueError(f"levels={self.levels!r} is not valid; choose one of {list(LEVEL_RULES)}")
         for block in self.games:
             if block.repeats > self.participants:
                 raise ValueError(f"games[{block.game}].repeats={block.repeats} needs as many different people, but "
                                  f"participants={self.participants}")
-        if self.order not in ORDERS:
-            raise ValueError(f"order={self.order!r} is not valid; choose one of {list(ORDERS)}")
+            people, fits = block.repeats * len(self.conditions), self.participants // len(self.conditions)
+            if self.levels == "disjoint" and people > self.participants:
+                fix = f"lower repeats to {fits} or choose levels: masked_first" if fits else "choose levels: masked_first"
+                raise ValueError(
+                    f"games[{block.game}].repeats={block.repeats} in {len(self.conditions)} conditions needs {people} "
+                    f"different people under levels: disjoint (each plays a level in one condition only), but "
+                    f"participants={self.participants}; {fix}")
+        if not isinstance(self.recruitment_link, bool):
+            raise ValueError(f"recruitment_link={self.recruitment_link!r} must be true or false")
         if not isinstance(self.consent_version, str) or not self.consent_version or len(self.consent_version) > 64:
             raise ValueError(f"consent_version={self.consent_version!r} must be a non-empty string of <= 64 chars")
         if self.image_format not in IMAGE_FORMATS:
@@ -248,9 +276,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         "conditions": [{"name": "masked", "blindfold": {"type": "local_view"}},
                        {"name": "unmasked", "blindfold": {"type": "none"}}],
     },
-    # The paper's: 20 people each play all 200 maze and 200 heist levels, once masked and once unmasked.
+    # The paper's: 20 people each play all 200 maze and 200 heist levels, once masked and once unmasked; masked
+    # first, so that no level's map is seen before it is played blindfolded.
     "paper": {
-        "name": "paper", "participants": 20,
+        "name": "paper", "participants": 20, "levels": "masked_first",
         "games": [{"game": MAZE, "levels": "0:200", "repeats": 20},
                   {"game": HEIST, "levels": "0:200", "repeats": 20}],
         "conditions": [{"name": "masked", "blindfold": {"type": "local_view"}},

@@ -86,6 +86,7 @@ function onMessage(m) {
     if (m.state === "ready") showCard(m.next, "");
     // playing / ending: the current frame follows
   } else if (m.type === "episode_end") {
+    say(""); // the "Saving…" of the last frame: it is saved now
     setProgress(m.progress);
     const what = m.skipped ? "Level skipped." : m.success ? "Level solved!" : "Out of steps.";
     if (m.next === null) {
