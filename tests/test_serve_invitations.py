@@ -93,6 +93,11 @@ def test_an_invitation_enrols_one_person_once_is_stored_hashed_and_holds_its_pla
         assert progress["participants"] | {} == {"joined": 3, "capacity": 3, "invitations": 2,
                                                  "invitations_used": 2, "free_places": 0, "recruitment_link": True}
         assert [p["label"] for p in progress["per_participant"]] == ["PROLIFIC_A", None, "PROLIFIC_B"]
+        assert [(i["invitation"], i["label"], i["used_by"]) for i in progress["invitations"]] == [
+            ("i001", "PROLIFIC_A", "p000"), ("i002", "PROLIFIC_B", "p002")]
+        page = urllib.request.urlopen(f"{srv.url}/organiser?token={people.organiser_token}").read().decode()
+        assert "<td>i002</td><td>PROLIFIC_B</td>" in page and "<td>p002</td>" in page  # listed, who joined with it
+        assert not any(t in page for t in tokens)  # the links themselves were shown once, when issued
 
 
 def test_the_organiser_gets_them_as_a_csv_file_or_a_page_to_print_and_bad_requests_issue_nothing(tmp_path) -> None:
@@ -117,7 +122,8 @@ def test_the_organiser_gets_them_as_a_csv_file_or_a_page_to_print_and_bad_reques
             assert code == 400 and message in json.loads(data)["error"], (body, data)
         assert [i.id for i in srv.server.participants.invitations] == ["i001", "i002", "i003"]  # nothing more
         page = urllib.request.urlopen(f"{srv.url}/organiser?token={srv.server.participants.organiser_token}").read()
-        assert b'action="/organiser/invitations?token=' in page and b"joined; 3\npersonal invitations issued, 0 used; 7 places free" in page
+        assert b'action="/organiser/invitations?token=' in page
+        assert b"joined; 3\npersonal invitations issued, 0 used; 7 places free" in page
 
 
 def test_a_study_without_the_shared_link_enrols_by_invitation_only(tmp_path: Path) -> None:

@@ -51,7 +51,8 @@ def test_no_endpoint_serves_files_raw_frames_or_another_participants_data(srv) -
     for path in ("/static/../study.json", "/static/%2e%2e/secrets.json", "/secrets.json", "/study.json",
                  "/participants.json", "/data/maze_masked/meta/info.json", "/static/server.py",
                  "/static/participant.js/..%2f..%2fserver.py", f"/p/{token}/../../secrets.json",
-                 "/p/not-a-token", f"/p/{token[:-1]}x", "/join/wrong", f"/i/{token}", "/i/not-a-token", "/frames/0", "/organiser/../secrets.json"):
+                 "/p/not-a-token", f"/p/{token[:-1]}x", "/join/wrong", f"/i/{token}", "/i/not-a-token", "/frames/0",
+                 "/organiser/../secrets.json"):
         assert status(f"{srv.url}{path}") == 404, path
     assert status(f"{srv.url}/p/{token}") == 200
     js = urllib.request.urlopen(f"{srv.url}/static/participant.js")

@@ -58,7 +58,10 @@ def progress(server: StudyHost) -> dict[str, Any]:
                 "coverage": _mean_std(kept, "coverage"), "entropy": _mean_std(kept, "entropy"),
                 "latency_p99_ms": float(np.max(lat)) if lat else None, **datasets.summary(k)})
     people = server.participants
-    return {"study": study.name,
+    used = {inv: q.pid for inv, q in people.used().items()}
+    invitations = [{"invitation": i.id, "label": i.label, "issued_at": i.issued_at, "used_by": used.get(i.id)}
+                   for i in people.invitations]  # never a link: only its hash is kept
+    return {"study": study.name, "invitations": invitations,
             "participants": {"joined": len(people.all), "capacity": study.participants,
                              "invitations": len(people.invitations), "invitations_used": len(people.used()),
                              "free_places": people.free_places, "recruitment_link": study.recruitment_link},

@@ -86,14 +86,20 @@ Print or save this page before you leave it.</p>
 <table><tr><th>invitation</th><th>label</th><th>link</th></tr>{items}</table></main>""")
 
 
-def _recruitment(people: dict[str, Any], join_url: str | None, token: str) -> str:
-    """The organiser's recruitment section: the shared link (or that it is off) and the personal invitations."""
+def _recruitment(people: dict[str, Any], invitations: list[dict[str, Any]], join_url: str | None, token: str) -> str:
+    """The organiser's recruitment section: the shared link (or that it is off), the personal invitations
+    issued (id, label, who joined with each; their links were shown once, when issued) and a form for more."""
+    issued = "".join(f"<tr><td>{escape(i['invitation'])}</td><td>{escape(i['label'] or '')}</td>"
+                     f"<td>{escape(i['issued_at'])}</td><td>{escape(i['used_by'] or 'not yet')}</td></tr>"
+                     for i in invitations)
+    listed = (f"<details><summary>The {len(invitations)} invitations issued</summary><table><tr><th>invitation</th>"
+              f"<th>label</th><th>issued</th><th>joined as</th></tr>{issued}</table></details>" if invitations else "")
     shared = (f"Shared recruitment link (anyone with it can join, into the free places): <code>{escape(join_url)}"
               "</code>" if join_url else "The shared recruitment link is off (<code>recruitment_link: false</code>): "
               "only personal invitations enrol.")
     return f"""<p>{people['joined']} of {people['capacity']} participants joined; {people['invitations']}
 personal invitations issued, {people['invitations_used']} used; {people['free_places']} places free.</p>
-<p>{shared}</p>
+<p>{shared}</p>{listed}
 <form method="post" action="/organiser/invitations?token={escape(token)}"><p>Personal invitations, one
 single-use link per person: <label>how many <input name="count" type="number" min="1" size="5"></label>
 or one label per line (an external ID, such as a panel's participant ID):</p>
@@ -127,7 +133,7 @@ def organiser_page(progress: dict[str, Any], token: str, join_url: str | None) -
     roots = " ".join(escape(c["root"]) for c in progress["per_condition"])
     body = f"""<main class="wide">
 <h1>{escape(progress['study'])}: organiser</h1>
-{_recruitment(progress['participants'], join_url, token)}
+{_recruitment(progress['participants'], progress['invitations'], join_url, token)}
 <h2>Per condition</h2>
 <table><tr><th>dataset</th><th>blindfold</th><th>kept / planned</th><th>not kept</th><th>success</th>
 <th>steps</th><th>coverage</th><th>entropy (bits)</th><th>p99 latency (ms)</th><th>in the dataset</th>

@@ -212,7 +212,7 @@ class StudyConfig:
                                  f"participants={self.participants}")
             people, fits = block.repeats * len(self.conditions), self.participants // len(self.conditions)
             if self.levels == "disjoint" and people > self.participants:
-                fix = f"lower repeats to {fits} or choose levels: masked_first" if fits else "choose levels: masked_first"
+                fix = (f"lower repeats to {fits} or " if fits else "") + "choose levels: masked_first"
                 raise ValueError(
                     f"games[{block.game}].repeats={block.repeats} in {len(self.conditions)} conditions needs {people} "
                     f"different people under levels: disjoint (each plays a level in one condition only), but "
