@@ -8,7 +8,7 @@ levels with more than one, map coverage and visitation entropy. The target is th
 or the optimal player's x the maze people's overhead (heist; ``record/calibration.py`` says why). Training
 levels only: the unseen levels play no part in choosing beta.
 
-    .venv/bin/python benchmarks/expert_calibration.py                 # the whole table (~15 min on 2 cores)
+    .venv/bin/python benchmarks/expert_calibration.py                 # the whole table (~30 min on 2 cores)
     .venv/bin/python benchmarks/expert_calibration.py --games maze --levels 0:20
 """
 
@@ -29,11 +29,11 @@ from lerobot_blindfold.record.recorder import Recorder
 
 ENVS = {"maze": BlindfoldMazeEnv, "heist": BlindfoldHeistEnv}
 KINDS = {"informed": InformedExpertConfig, "blindfolded": BlindfoldedExpertConfig}
-SWEEP = {  # betas beside the calibrated one: where the steps cross the target, and both ends
-    ("maze", "informed"): [0.5, 1.0, 1.5, 3.0],
-    ("maze", "blindfolded"): [1.0, 2.0, 3.0, 5.0],
-    ("heist", "informed"): [0.5, 1.0, 2.0],
-    ("heist", "blindfolded"): [0.7, 1.5, 3.0],
+SWEEP = {  # betas beside the calibrated one: one on each side of the target and a far end
+    ("maze", "informed"): [0.5, 1.0, 1.5],
+    ("maze", "blindfolded"): [1.0, 2.0, 3.0],
+    ("heist", "informed"): [0.5, 1.0],
+    ("heist", "blindfolded"): [0.7, 1.5],
 }
 
 
