@@ -23,10 +23,12 @@ from typing import Any
 
 import numpy as np
 
+from lerobot_blindfold.folders import is_experiment
 from lerobot_blindfold.peg.shapes import quat_yaw
 from lerobot_blindfold.procgen.gym_env import ProcgenEnv
 from lerobot_blindfold.record.journal import (
     JOURNAL_DIR,
+    META_FILE,
     SNAPSHOT_DIR,
     check_consistent,
     discarded_attempts,
@@ -90,6 +92,14 @@ def check_dataset(root: Path) -> dict[str, Any]:
     """The meta of the dataset at ``root`` once it passed the recorder's own checks (blindfold.json as recorded,
     parquet footers, row counts against info.json, one blindfold.json row per episode) and holds every episode
     its recording finished; a ValueError naming the damaged file or the missing step otherwise."""
+    if not root.exists():
+        raise FileNotFoundError(f"{root} does not exist; give the folder of a dataset lerobot-blindfold-record wrote")
+    if not root.is_dir():
+        raise NotADirectoryError(f"{root} is a file; give the folder of a dataset lerobot-blindfold-record wrote")
+    if is_experiment(root):  # a common slip: the experiment's folder for one of its datasets
+        inside = ", ".join(sorted(str(p.parent.parent) for p in root.glob(f"data/*/meta/{META_FILE}")))
+        raise ValueError(f"{root} is an experiment's folder, not a dataset; its datasets: "
+                         f"{inside or 'none yet (they go in its data/ folder)'}")
     meta = read_meta(root, action="read")
     if (root / SNAPSHOT_DIR).exists():
         raise ValueError(f"cannot read {root}: an append to it was interrupted ({SNAPSHOT_DIR}/ is there); rerun "

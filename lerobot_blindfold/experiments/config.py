@@ -78,8 +78,8 @@ class ExperimentConfig:
     unseen suite."""
     stop_patience: int | None = None
     """Stop a run early once its training-suite score has not beaten its best for this many consecutive
-    checkpoints, or has reached the score's ceiling (10 / 100%); its later checkpoints are never trained and its
-    worker moves on to the runs still learning. Read from the training suite only. None: every run trains to
+    checkpoints, or has reached the score's ceiling (10, or 100 percent); its later checkpoints are never trained and
+    its worker moves on to the runs still learning. Read from the training suite only. None: every run trains to
     the end."""
     baselines: list[str] | None = None
     """Untrained arms evaluated on the same suites, levels and episodes: "random" (uniform over the env's actions)
@@ -97,7 +97,7 @@ class ExperimentConfig:
     eval_batch_size: int = 50
     """Envs stepped together during evaluation."""
     eval_seed: int = 1000
-    """lerobot-eval's start seed: episode k plays level lo + (eval_seed + k) % (hi - lo) of the suite."""
+    """lerobot-eval's start seed: episode k plays level lo + (eval_seed + k) mod (hi - lo) of the suite."""
     num_workers: int = 0
     """DataLoader workers of lerobot-train."""
     parallel: int = 2

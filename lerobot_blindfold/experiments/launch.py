@@ -6,6 +6,12 @@ random baseline. Each job is a plain function of the experiment's config; every 
 into the output folder atomically and is skipped when that result is already there, so the folder is the single
 source of truth: a killed driver or a lost worker resumes from it (Ray re-runs a job whose worker died).
 Children (lerobot-train, the evaluation process) die with the worker that started them (``child_preexec``).
+
+SIGINT or SIGTERM to the driver (``stop_on_signals``; a Ctrl-C, ``kill PID``, ``timeout``, a process manager) stops
+the local launcher's jobs at once rather than waiting for them: every child is terminated (each runs in its own
+process group, ``run_child``, so its own children go too) and every job thread gets a KeyboardInterrupt
+(``interrupts``: a recording puts the episodes it finished into its dataset). What the jobs finished is on disk;
+a rerun resumes from it.
 """
 
 from __future__ import annotations
@@ -14,16 +20,22 @@ import ctypes
 import os
 import re
 import signal
+import subprocess
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import IO, Any, Protocol
+
+from lerobot_blindfold.interrupts import interrupt_threads, interruptible
 
 LAUNCHERS = ("local", "ray")
 POLL_S = 2.0  # how often the driver refreshes the running trainings' steps
+STOP_GRACE_S = 5.0  # after SIGTERM, how long a stopped child (and a job thread) may take before SIGKILL
 
 
 @dataclass
@@ -80,6 +92,100 @@ def child_preexec() -> Callable[[], None] | None:
     return preexec
 
 
+_children: dict[int, subprocess.Popen] = {}  # the live children of this process's jobs, by pid (= process group)
+_children_lock = threading.Lock()
+_stopping = threading.Event()
+
+
+def run_child(cmd: list[str], log: IO, env: dict[str, str]) -> int:
+    """Run one child (lerobot-train, an evaluation) to its end, its output into ``log``; its exit status. It runs
+    in a process group of its own, which ``stop_children`` ends whole, and dies with the thread that started it
+    (``child_preexec``). Once the driver is stopping, no child starts and a finished wait raises KeyboardInterrupt."""
+    with _children_lock:
+        if _stopping.is_set():
+            raise KeyboardInterrupt
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                preexec_fn=child_preexec(), process_group=0)
+        _children[proc.pid] = proc
+    try:
+        code = proc.wait()
+    finally:
+        with _children_lock:
+            _children.pop(proc.pid, None)
+        if proc.poll() is None:  # this thread was interrupted while its child runs: the child goes with it
+            _signal_group(proc.pid, signal.SIGKILL)
+            proc.wait()
+    if _stopping.is_set():
+        raise KeyboardInterrupt
+    return code
+
+
+def stop_children(grace_s: float = STOP_GRACE_S) -> None:
+    """End every child of this process's jobs and its process group: SIGTERM, then SIGKILL after ``grace_s``."""
+    with _children_lock:
+        _stopping.set()
+        groups = list(_children)
+    for pid in groups:
+        _signal_group(pid, signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    while groups and time.monotonic() < deadline:
+        groups = [pid for pid in groups if _group_alive(pid)]
+        time.sleep(0.05)
+    for pid in groups:
+        _signal_group(pid, signal.SIGKILL)
+
+
+def _signal_group(pgid: int, signum: int) -> None:
+    try:
+        os.killpg(pgid, signum)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM reached the driver (``stop_on_signals``)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """For the block, SIGINT and SIGTERM (unless they were ignored when the process started, as ``nohup`` and a
+    shell's background jobs have it) raise ``Interrupted`` in the main thread; a second one during the stop that
+    follows is ignored, so the stop finishes. Elsewhere than the main thread the block runs as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    fired: list[int] = []
+
+    def handler(signum: int, frame: Any) -> None:
+        if not fired:
+            fired.append(signum)
+            raise Interrupted(signum)
+
+    previous = {}
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(signum) is not signal.SIG_IGN:
+            previous[signum] = signal.signal(signum, handler)
+    try:
+        yield
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
+
+
 # -- progress of the running trainings ----------------------------------------------------------------------------
 _STEP = re.compile(rb"(\d+)/(\d+) \[")
 
@@ -130,23 +236,50 @@ class Job:
 def run_local(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
     """Run ``jobs`` in dependency order on ``cfg.parallel`` threads, each driving single-threaded children. A
     free worker takes the costliest ready job (longest first: with --epochs a blindfolded run has ~3x the steps of
-    an informed one, and started last it would run alone while the other workers idle)."""
+    an informed one, and started last it would run alone while the other workers idle). A KeyboardInterrupt (the
+    driver's SIGINT or SIGTERM) stops the running jobs (``stop_jobs``) instead of waiting for them."""
     results: dict[tuple, Any] = {}
     waiting = list(jobs)
     running: dict[Future, Job] = {}
-    with ThreadPoolExecutor(max_workers=cfg.parallel) as pool:
+    _stopping.clear()
+    pool = ThreadPoolExecutor(max_workers=cfg.parallel)
+    try:
         while waiting or running:
             ready = [j for j in waiting if all(k in results for k in j.after)]
             ready.sort(key=lambda j: -j.expected_cost(cfg, results))  # stable: ties keep the listed order
             for job in ready[: max(0, cfg.parallel - len(running))]:
                 waiting.remove(job)
-                running[pool.submit(job.fn, cfg, *job.args, *(results[k] for k in job.after))] = job
+                running[pool.submit(_interruptible, job.fn, cfg, *job.args, *(results[k] for k in job.after))] = job
             done, _ = wait(running, timeout=POLL_S, return_when=FIRST_COMPLETED)
             for fut in done:
                 results[running.pop(fut).key] = fut.result()
                 bar.update()
             bar.set_postfix_str(_describe(training_steps(out)), refresh=True)
+    except KeyboardInterrupt:
+        stop_jobs(list(running))
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    except BaseException:
+        try:  # an error in one job: the others running finish first (what they make is kept on disk)
+            pool.shutdown(wait=True, cancel_futures=True)
+        except KeyboardInterrupt:
+            stop_jobs(list(running))
+        raise
+    pool.shutdown(wait=True)
     return results
+
+
+def _interruptible(fn: Callable[..., Any], *args: Any) -> Any:
+    with interruptible():
+        return fn(*args)
+
+
+def stop_jobs(running: list[Future], grace_s: float = STOP_GRACE_S) -> None:
+    """Stop the running jobs of ``run_local``: their children end (``stop_children``) and their threads get a
+    KeyboardInterrupt; wait up to ``grace_s`` for the threads to unwind (a recording appends what it finished)."""
+    stop_children(grace_s)
+    interrupt_threads()
+    wait(running, timeout=grace_s)
 
 
 def run_ray(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
@@ -161,9 +294,13 @@ def run_ray(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict[t
         local = cfg.ray.address is None
         if local:  # Ray nices its workers (15) to favour its own daemons; here the workers are the experiment
             os.environ.setdefault("RAY_worker_niceness", "0")
+        on_sigterm = signal.getsignal(signal.SIGTERM)
         ray.init(address=cfg.ray.address, num_cpus=cfg.parallel if local else None,
                  num_gpus=None, include_dashboard=False, log_to_driver=False,
                  object_store_memory=200 * 2**20 if local else None)
+        # ray.init sets a SIGTERM handler of its own (a bare sys.exit, which skips the stop's resume line)
+        if on_sigterm is not None and threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, on_sigterm)
     try:
         refs: dict[tuple, Any] = {}
         for job in jobs:  # jobs are listed after the jobs they depend on

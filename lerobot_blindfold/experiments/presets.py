@@ -1,14 +1,28 @@
 """The experiment's named presets (``--preset=NAME``) and its command line: a preset is the flags it stands for, and
-the user's flags follow and override them."""
+the user's flags follow and override them. A wrong flag or value is one line (``cli.check_flags``); ``--help``
+lists the experiment's own flags and the presets, one line each, and ``--help=env`` / ``--help=policy`` /
+``--help=ray`` the fields of a nested config (the env's for the ``--env.type`` given), ``--help=all`` every flag
+as LeRobot's own ``--help`` prints them."""
 
 from __future__ import annotations
+
+import difflib
+import json
+from typing import Any
 
 import draccus
 from lerobot.envs.configs import EnvConfig
 
+from lerobot_blindfold.cli import Flag, FlagError, check_flags, config_flags, parse_error_line, split_args
 from lerobot_blindfold.envs.configs import env_class
-from lerobot_blindfold.experiments.config import LEGACY_ENV_FIELDS, ExperimentConfig, game_env_types
-from lerobot_blindfold.lerobot_patches import config_error
+from lerobot_blindfold.experiments.config import (
+    DERIVED_ENV_FIELDS,
+    LEGACY_ENV_FIELDS,
+    ExperimentConfig,
+    game_env_types,
+)
+
+PROG = "lerobot-blindfold-experiment"
 
 
 def _peg_split(k: int) -> list[str]:
@@ -143,6 +157,36 @@ PRESETS: dict[str, list[str]] = {
 }
 
 
+# One line per preset for --help.
+PRESET_SUMMARIES: dict[str, str] = {
+    "maze-quick": "the default: informed vs blindfolded on 100 maze levels, 3 seeds, 4 epochs (~14 min on 2 CPU cores)",
+    "maze-cpu": "maze-quick's data with 5 seeds, up to 6 epochs, stopped on a plateau (~21 min on 2 CPU cores)",
+    "heist-cpu": "heist on 100 levels, 3 demonstrations each, 5 seeds, 8 epochs (2 CPU cores)",
+    "maze-tiny": "a pipeline check: every stage on 12 levels for 30 steps (minutes); its scores measure nothing",
+    "maze-paper": "the paper's maze protocol: 200 levels, 20 demonstrations each, 10 seeds, 40 epochs (a GPU job)",
+    "heist-paper": "the paper's heist protocol: 200 levels, 20 demonstrations each, 10 seeds, 40 epochs (a GPU job)",
+    "maze-100": "100 maze levels with the informed-ext arm (the paper's Table 8; a GPU job)",
+    **{f"peg-k{k}": f"peg: train on {k} of the paper's shapes, test on the rest (its Figs. 6 and 8; a GPU job)"
+       for k in (2, 3, 4, 5)},
+    "peg-noise": "peg's noise study: the hole mask plus pixel noise 100, 170, 200 (the paper's Table 2; a GPU job)",
+    "peg-cpu": "peg on 2 CPU cores: hexagon and star, 400 demonstrations each, 5 seeds, 6000 steps",
+    "peg-tiny": "a pipeline check: peg end to end for 6 steps (minutes); its scores measure nothing",
+    "sweep-radius": "beyond the paper: the local view's radius from none to very small (~45 min on 2 CPU cores)",
+}
+
+# The presets that check the pipeline (every stage runs, on tiny data for a few steps) and measure nothing, with
+# the preset that measures the same game; the console and results.md say so beside their scores.
+PIPELINE_CHECKS: dict[str, str] = {"maze-tiny": "maze-quick", "peg-tiny": "peg-cpu"}
+
+
+def pipeline_check_note(preset: str) -> str | None:
+    """The sentence the console and results.md give a pipeline-check preset's scores; None for other presets."""
+    if preset not in PIPELINE_CHECKS:
+        return None
+    return (f"{preset} is a pipeline check: it runs every stage on tiny data for a few training steps, so its "
+            f"scores measure nothing (--preset={PIPELINE_CHECKS[preset]} measures).")
+
+
 # Before any preset: the experiment trains on the CPU unless told otherwise, and never pushes to the Hub.
 # (draccus rebuilds the nested policy from its class defaults once any --policy.* flag is given, so these are
 # flags rather than the field's default.)
@@ -151,27 +195,139 @@ BASE_FLAGS = ["--policy.device=cpu", "--policy.push_to_hub=false"]
 
 def parse_args(argv: list[str]) -> ExperimentConfig:
     """``--preset=NAME`` expands to that preset's flags; the user's flags follow and override them. A ``--env.type``
-    other than the preset's starts that env from its own defaults: the preset's ``--env.*`` flags are dropped."""
+    other than the preset's starts that env from its own defaults: the preset's ``--env.*`` flags are dropped.
+    ``--help[=SECTION]`` prints the help and exits; a wrong flag or value exits with its one line."""
     preset = "maze-quick"
+    for name, value in split_args(argv):
+        if name == "preset" and value is not None:
+            preset = value
     for arg in argv:
-        if arg.startswith("--preset="):
-            preset = arg.split("=", 1)[1]
         _refuse_legacy_flag(arg)
     if preset not in PRESETS:
-        raise SystemExit(f"error: --preset={preset!r} is not valid; choose one of {sorted(PRESETS)}")
+        near = difflib.get_close_matches(preset, PRESETS, n=1, cutoff=0.6)
+        raise SystemExit(f"error: --preset={preset!r} is not valid; {f'did you mean {near[0]}? ' if near else ''}"
+                         f"choose one of {sorted(PRESETS)} ({PROG} --help says what each is)")
     flags = PRESETS[preset]
     if any(a.startswith("--steps=") for a in argv) and not any(a.startswith("--epochs=") for a in argv):
         flags = [f for f in flags if not f.startswith("--epochs=")]  # the user's --steps beats the preset's epochs
     env_type = [a for a in argv if a.startswith("--env.type=")]
     if env_type and env_type[-1] not in flags:  # another env: the preset's settings were for its own
         flags = [f for f in flags if not f.startswith("--env.")]
+    args = [f"--preset={preset}", *BASE_FLAGS, *flags, *argv]
+    helps = [value or "" for name, value in split_args(argv) if name in ("help", "h")]
+    if helps:
+        print_help(helps[-1], preset, [f"--preset={preset}", *BASE_FLAGS, *flags, *_without_help(argv)])
+        raise SystemExit(0)
     try:
-        return draccus.parse(ExperimentConfig, args=[f"--preset={preset}", *BASE_FLAGS, *flags, *argv])
+        check_flags(ExperimentConfig, argv, PROG, _help_for, chosen_by=args, choices={"env.type": game_env_types()})
+        return draccus.parse(ExperimentConfig, args=args)
+    except FlagError as err:
+        raise SystemExit(f"error: {err}") from None
     except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
-        cause = config_error(err)
-        if isinstance(cause, ValueError):
-            raise SystemExit(f"error: {cause}") from None
-        raise
+        raise SystemExit(f"error: {parse_error_line(err)}") from None
+
+
+def _without_help(argv: list[str]) -> list[str]:
+    """``argv`` without its ``--help`` / ``-h`` and the section after one (``--help env``), for the help's values;
+    the flags a help would not take (a typo beside --help) are left out too."""
+    out, skip = [], False
+    for arg in argv:
+        if skip and not arg.startswith("-"):
+            skip = False
+            continue
+        skip = arg in ("--help", "-h")
+        if not skip and arg.split("=")[0] not in ("--help", "-h"):
+            out.append(arg)
+    try:
+        check_flags(ExperimentConfig, out, PROG)
+    except FlagError:
+        return []
+    return out
+
+
+def _help_for(name: str) -> str:
+    section = name.split(".")[0] if "." in name else ""
+    if section in HELP_SECTIONS:
+        return f"{PROG} --help={section} lists them"
+    return f"{PROG} --help lists them"
+
+
+# The nested configs' --help sections: what each is, in one line.
+HELP_SECTIONS = {"env": "the game (LeRobot's env config)", "policy": "the policy every arm trains (blindfolded_bc)",
+                 "ray": "the --launcher=ray settings"}
+# Left out of the sections: the env's fields that follow from its others, and the policy's that lerobot-train sets
+# from the dataset or that only a push to the Hub reads (the experiment never pushes).
+HIDDEN = {*(f"env.{name}" for name in DERIVED_ENV_FIELDS),
+          *(f"policy.{name}" for name in ("input_features", "output_features", "push_to_hub", "repo_id", "private",
+                                          "tags", "license"))}
+
+
+def print_help(section: str, preset: str, args: list[str]) -> None:
+    """``--help`` (the experiment's flags and the presets), ``--help=env|policy|ray`` (one nested config's flags),
+    ``--help=all`` (every flag, as LeRobot's --help scoped to the chosen types prints them)."""
+    if section == "all":  # LeRobot's own --help, scoped to the chosen env and to blindfolded_bc
+        from lerobot.configs.parser import print_scoped_help
+
+        print_scoped_help(ExperimentConfig, [*args, "--policy.type=blindfolded_bc"])
+        return
+    if section and section not in HELP_SECTIONS:
+        raise SystemExit(f"error: --help={section} is not a section; choose one of {['all', *HELP_SECTIONS]} "
+                         f"(or --help alone)")
+    try:
+        flags = config_flags(ExperimentConfig, args, default=draccus.parse(ExperimentConfig, args=args))
+    except (draccus.utils.ParsingError, ValueError):  # a wrong value beside --help: the fields' own defaults
+        flags = config_flags(ExperimentConfig, args)
+    if section:
+        choice = flags.get(f"{section}.type")
+        if choice is not None and section == "env":
+            print(f"--env.type={choice.default}: {HELP_SECTIONS[section]}, one of {game_env_types()} (another one's "
+                  f"flags: --env.type=NAME --help=env); values as --preset={preset} sets them\n")
+        else:
+            print(f"--{section}.<field>=VALUE: {HELP_SECTIONS[section]}; values as --preset={preset} sets them\n")
+        _print_flags([f for n, f in flags.items() if n.startswith(f"{section}.") and n != f"{section}.type"
+                      and n not in HIDDEN])
+        return
+    print(f"usage: {PROG} [--preset=NAME] [--FIELD=VALUE ...]  (--help=env|policy|ray|all for more)\n")
+    print("Record each arm's demonstrations, train blindfolded_bc on each arm and seed through lerobot-train, "
+          "evaluate every\ncheckpoint on the training and unseen suites, write results.json, results.md and plots "
+          "to --output_dir.\nRerunning the same command resumes from what is there.\n")
+    print("presets (--preset=NAME; any flag after it overrides its values):")
+    width = max(map(len, PRESETS)) + 2
+    for name in PRESETS:
+        print(f"  {name:<{width}}{PRESET_SUMMARIES[name]}")
+    print(f"\nflags (values as --preset={preset} sets them):")
+    top = [f for f in flags.values() if "." not in f.name and not f.nested]
+    if flags["output_dir"].default is None:
+        flags["output_dir"].default = f"outputs/experiments/{preset}"
+    _print_flags(top)
+    print("\nnested configs, as LeRobot nests them:")
+    rows = [Flag(f"env.type={flags['env.type'].default}", doc=f"{HELP_SECTIONS['env']}: one of "
+                 f"{', '.join(game_env_types())}; its flags --env.<field>=VALUE: --help=env.")]
+    rows += [Flag(f"{name}.<field>=VALUE", doc=f"{what}: --help={name}.") for name, what in HELP_SECTIONS.items()
+             if name != "env"]
+    _print_flags(rows, values=False)
+
+
+LINE = 120  # characters of a help line; a longer summary is cut at a word (--help=all has every word)
+
+
+def _print_flags(flags: list[Flag], values: bool = True) -> None:
+    shown = [(f"--{f.name}={_shown(f.default)}" if values else f"--{f.name}", f.summary.replace("``", ""))
+             for f in flags]
+    width = min(34, max((len(left) for left, _ in shown), default=0)) + 2
+    for left, summary in shown:
+        line = f"  {left:<{width}}{summary}" if len(left) <= width - 2 else f"  {left}  {summary}"
+        if len(line) > LINE:
+            line = line[: line.rfind(" ", 0, LINE - 3)].rstrip(",;:(") + " ..."
+        print(line)
+
+
+def _shown(value: Any) -> str:
+    """A value as it is written on the command line (YAML), shortened to one column."""
+    value = draccus.encode(value)
+    text = "null" if value is None else str(value).lower() if isinstance(value, bool) else (
+        json.dumps(value, separators=(",", ":")) if isinstance(value, (list, dict)) else str(value))
+    return text if len(text) <= 30 else text[:27] + "..."
 
 
 def _refuse_legacy_flag(arg: str) -> None:

@@ -12,6 +12,7 @@ import draccus
 import numpy as np
 
 from lerobot_blindfold.experiments.config import ExperimentConfig, encode_config, env_from_config, samples_per_epoch
+from lerobot_blindfold.experiments.presets import pipeline_check_note
 from lerobot_blindfold.experiments.results import (
     ArmResult,
     BaselineResult,
@@ -205,6 +206,9 @@ def markdown(results: Results) -> str:
     title = f"## {results.preset}: {env.suites_text()}"
     what = (f"Score = {facts.score_text} {_training(cfg)}, mean ± std over {len(cfg['seeds'])} seeds, "
             f"{cfg['eval_episodes']} {facts.episodes_text}.{facts.exploration_text}")
+    note = pipeline_check_note(results.preset)
+    if note:  # its zeros and noise would otherwise read as a measurement
+        what = f"**{note}** {what}"
     lines = [
         title, "", what, "",
         "| arm | demos | expert success | demo steps | coverage | entropy (bits) | train score | unseen score |",

@@ -1,5 +1,6 @@
-"""What a rerun into an existing experiment folder may do: the checks that keep a resume from mixing results made
-with other settings, and the stage timings it adds to (not replaces)."""
+"""What a run may do with its --output_dir: write only into a new or empty folder or an experiment folder of its
+own (``check_output_dir``), and, in an existing one, what a rerun may change: the checks that keep a resume from
+mixing results made with other settings, and the stage timings it adds to (not replaces)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,31 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_blindfold.experiments.config import upgrade_config
+from lerobot_blindfold.folders import EXPERIMENT_MARKER, is_experiment, read_only_folder, what_it_holds
+
+DRIVER_LOCK = ".driver.lock"  # the running driver's lock file, at the top of its folder
 
 # Settings a rerun on the same output folder may change: they add stages or change how jobs run, never what a
 # cached stage holds (steps/epochs may grow: runs continue). Every other field must match the folder's config.json.
 RESUMABLE_FIELDS = {"preset", "output_dir", "parallel", "launcher", "ray", "train_launcher", "processes_per_run",
                     "seeds", "arms", "baselines", "steps", "epochs", "stop_patience"}
+
+
+def check_output_dir(out: Path) -> None:
+    """Refuse, in one line naming --output_dir and before anything is written, a folder that is not the
+    experiment's to write: a file, a folder holding anything but an experiment (a LeRobotDataset, someone's files;
+    ``folders.is_experiment`` says what an experiment folder is, older ones included), or one it may not write."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--output_dir={out} is a file, not a folder; choose another --output_dir")
+    if out.is_dir() and not is_experiment(out):
+        held = what_it_holds(out, ignore=(DRIVER_LOCK,))
+        if held:
+            raise ValueError(f"--output_dir={out} holds {held}, not an experiment (no {EXPERIMENT_MARKER}); an "
+                             "experiment writes only into a new or empty folder or its own: choose another --output_dir")
+    read_only = read_only_folder(out)
+    if read_only is not None:
+        raise PermissionError(f"cannot write --output_dir={out}: {read_only} is read-only; choose another "
+                              "--output_dir or make it writable")
 
 
 class AccumulatedTimings(dict):

@@ -17,9 +17,11 @@ import json
 import logging
 import math
 import os
+import shlex
 import shutil
-import subprocess
+import signal
 import sys
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -38,10 +40,17 @@ from lerobot_blindfold.experiments.config import (
     parse_arm,
     samples_per_epoch,
 )
-from lerobot_blindfold.experiments.launch import Job, child_preexec, run_jobs
-from lerobot_blindfold.experiments.presets import parse_args
-from lerobot_blindfold.experiments.resume import AccumulatedTimings, check_resume, earlier_timings
+from lerobot_blindfold.experiments.launch import Interrupted, Job, run_child, run_jobs, stop_on_signals
+from lerobot_blindfold.experiments.presets import parse_args, pipeline_check_note
+from lerobot_blindfold.experiments.resume import (
+    DRIVER_LOCK,
+    AccumulatedTimings,
+    check_output_dir,
+    check_resume,
+    earlier_timings,
+)
 from lerobot_blindfold.experts.config import ExpertConfig
+from lerobot_blindfold.folders import mark_experiment, on_path
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
 from lerobot_blindfold.record.journal import DatasetBusyError, DatasetLock, os_error_line
 from lerobot_blindfold.record.recorder import RecordConfig, RecordDatasetConfig, Recorder
@@ -53,9 +62,9 @@ class Experiment:
     def __init__(self, cfg: ExperimentConfig) -> None:
         self.cfg = cfg
         self.out = Path(cfg.output_dir or f"outputs/experiments/{cfg.preset}")
-        if self.out.exists() and not self.out.is_dir():
-            raise ValueError(f"--output_dir={self.out} is a file, not a folder; choose another --output_dir")
-        self.out.mkdir(parents=True, exist_ok=True)  # OSError (a read-only parent): run_experiment's one line
+        check_output_dir(self.out)  # new, empty or an experiment's; writable: before anything is written
+        self.out.mkdir(parents=True, exist_ok=True)
+        mark_experiment(self.out)  # the marker first: the folder is an experiment's from its first file on
         self.timings: dict[str, float] = {}
 
     # -- 1. demonstrations --------------------------------------------------------------------------
@@ -142,17 +151,26 @@ class Experiment:
         run.parent.mkdir(parents=True, exist_ok=True)
         log_path = run.parent / f"{run.name}.train.log"
         with open(log_path, "a") as fh:
-            proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=_child_env(), preexec_fn=child_preexec())
-        if proc.returncode != 0:
+            code = run_child(cmd, fh, _child_env())
+        if code != 0:
             raise RuntimeError(f"lerobot-train failed for {arm.name} seed {seed}; see {log_path}")
         return run
 
     @staticmethod
     def checkpoints(run: Path) -> dict[int, Path]:
-        """Saved checkpoints of a run by training step."""
+        """Saved checkpoints of a run by training step. lerobot-train points its ``last`` link at a checkpoint once
+        the checkpoint is whole, so one past the link (a training stopped while saving it) is not counted; a
+        ``last`` that is a folder (a copy that followed links) leaves every checkpoint counted."""
+        ckpts = run / "checkpoints"
+        last = ckpts / "last"
+        if last.is_symlink():
+            target = last.resolve()
+            newest = int(target.name) if target.name.isdigit() and target.is_dir() else -1
+        else:
+            newest = math.inf if last.is_dir() else -1
         out = {}
-        for d in (run / "checkpoints").glob("[0-9]*"):
-            if (d / "pretrained_model" / "model.safetensors").exists():
+        for d in ckpts.glob("[0-9]*"):
+            if int(d.name) <= newest and (d / "pretrained_model" / "model.safetensors").exists():
                 out[int(d.name)] = d / "pretrained_model"
         return out
 
@@ -174,8 +192,8 @@ class Experiment:
             log_path = todo[0][1].with_suffix(".log")
             log_path.parent.mkdir(parents=True, exist_ok=True)
             with open(log_path, "w") as fh:
-                proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, env=_child_env(), preexec_fn=child_preexec())
-            if proc.returncode != 0:
+                code = run_child(cmd, fh, _child_env())
+            if code != 0:
                 raise RuntimeError(f"evaluation of {todo[0][0]} ... failed; see {log_path}")
         return [json.loads(cache.read_text()) for _, cache in items]
 
@@ -209,8 +227,10 @@ class Experiment:
             self.train(arm, seed, dataset, until=point)
             why = plateaued(self.evaluate_run(arm, seed, run), self.cfg.suites[0], self.cfg.facts.score,
                             self.cfg.stop_patience or 1)
-            if why and point < total:
-                stop_file.write_text(json.dumps({"step": point, "of": total, "why": why}))
+            if why and point < total:  # atomically: a stop between open and write would leave an empty file
+                tmp = stop_file.with_name(stop_file.name + ".tmp")
+                tmp.write_text(json.dumps({"step": point, "of": total, "why": why}))
+                tmp.replace(stop_file)
 
     def baseline_job(self, kind: str) -> dict[int, Any]:
         """A random baseline, once per training seed (its random stream), on the clones' episodes."""
@@ -236,7 +256,7 @@ class Experiment:
     def run(self) -> dict[str, Any]:
         # One driver per output folder (its stages would race otherwise). The lock file is inside the folder and
         # deleted on release: nothing is written beside the folder, and a copy of it carries no lock along.
-        with DatasetLock(self.out, path=self.out / ".driver.lock", holder="another lerobot-blindfold-experiment",
+        with DatasetLock(self.out, path=self.out / DRIVER_LOCK, holder="another lerobot-blindfold-experiment",
                          flag="--output_dir"):
             self.check_resume()
             self.timings = AccumulatedTimings(earlier_timings(self.out / "results.json"))
@@ -253,6 +273,9 @@ class Experiment:
 
         cfg = replace(self.cfg, output_dir=str(self.out.resolve()))  # what every job (maybe on another host) reads
         jobs = self.jobs()
+        note = pipeline_check_note(cfg.preset)
+        if note:  # said before the work starts, and again below the table
+            log.warning(f"note: {note}")
         t0 = time.perf_counter()
         # Single-threaded workers side by side: on a few cores this beats one multi-threaded run at a time.
         with tqdm(total=len(jobs), desc=f"record, train, evaluate ({cfg.launcher})", unit="job") as bar:
@@ -348,25 +371,44 @@ def run_experiment(argv: list[str] | None = None) -> dict[str, Any]:
     import datasets
 
     datasets.disable_progress_bars()
-    cfg = parse_args(sys.argv[1:] if argv is None else argv)
+    args = sys.argv[1:] if argv is None else list(argv)
+    cfg = parse_args(args)
+    out = cfg.output_dir or f"outputs/experiments/{cfg.preset}"
+    note = pipeline_check_note(cfg.preset)
     t0 = time.perf_counter()
     try:
-        results = Experiment(cfg).run()
+        with stop_on_signals():  # SIGINT, SIGTERM: every job stops now (launch.run_local), not when it is done
+            results = Experiment(cfg).run()
     except (ValueError, DatasetBusyError) as err:  # a refused resume or a busy folder: one line, nothing run
         raise SystemExit(f"error: {err}") from None
-    except OSError as err:  # on the user's paths (a read-only parent, a full disk): one line naming the path
-        raise SystemExit(f"error: {os_error_line(err)}") from None
-    except KeyboardInterrupt:  # the children die with the driver; every finished stage is on disk
-        print(f"error: interrupted (Ctrl-C); rerun the same command to continue {cfg.output_dir or 'the experiment'} "
-              "from what is on disk", file=sys.stderr)
-        raise SystemExit(130) from None
+    except OSError as err:  # on the user's paths (a read-only folder, a full disk): one line naming the flag
+        where = f"--output_dir={out}: " if on_path(err, Path(out)) else ""
+        raise SystemExit(f"error: {where}{os_error_line(err)}") from None
+    except KeyboardInterrupt as err:  # every job has stopped; every stage it finished is on disk
+        signum = err.signum if isinstance(err, Interrupted) else signal.SIGINT
+        how = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+        print(f"error: interrupted ({how}); what was finished is saved in {out}; to continue from it, run: "
+              f"{shlex.join(['lerobot-blindfold-experiment', *args])}", file=sys.stderr)
+        raise SystemExit(128 + signum) from None
     results["timings_s"]["wall_s"] = time.perf_counter() - t0
     print(f"\nwall time {results['timings_s']['wall_s']:.0f} s; outputs in {results['output_dir']}")
+    if note:
+        print(f"note: {note}")
     return results
 
 
 def main() -> None:
-    run_experiment()
+    try:
+        run_experiment()
+    except SystemExit as stop:
+        # A job thread that did not unwind in the stop's grace would hold the interpreter's exit: leave it.
+        if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
+            if isinstance(stop.code, str):
+                print(stop.code, file=sys.stderr)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(stop.code if isinstance(stop.code, int) else 1)
+        raise
 
 
 if __name__ == "__main__":

@@ -12,14 +12,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
-import threading
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager as ContextManager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from lerobot_blindfold.interrupts import held
 
 JOURNAL_DIR = ".journal"
 DISCARDED_FILE = "discarded.jsonl"  # one JSON line per attempt not kept (keep_failed=false)
@@ -290,21 +290,10 @@ def remove_made(path: Path, made: Path | None) -> None:
             return
 
 
-@contextmanager
-def uninterrupted() -> Iterator[None]:
-    """Hold Ctrl-C off for the block (a batch append is made whole or not at all), then deliver it. Only the main
-    thread gets signals; a recorder in a worker thread (the experiment's) runs the block as it is."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if caught:
-        raise KeyboardInterrupt
+def uninterrupted() -> ContextManager[None]:
+    """Hold Ctrl-C off for the block (a batch append is made whole or not at all), then deliver it; in a worker
+    thread (the experiment's recordings) the same for the experiment's stop (``interrupts.held``)."""
+    return held()
 
 
 def os_error_line(err: OSError) -> str:

@@ -22,8 +22,10 @@ import numpy as np
 from lerobot.configs import parser
 from tqdm import tqdm
 
+from lerobot_blindfold.cli import FlagError, check_flags, split_args
 from lerobot_blindfold.envs.configs import game_blindfold
 from lerobot_blindfold.experts.base import EpisodeControl
+from lerobot_blindfold.folders import EXPERIMENT_MARKER, is_experiment, on_path
 
 from .config import RecordConfig, RecordDatasetConfig, as_applied, describe, first_difference, non_finite
 from .journal import (
@@ -92,6 +94,9 @@ class Recorder:
         folder on the way or inside the dataset) rather than fail with an episode recorded or a folder left."""
         if self.root.exists() and not self.root.is_dir():
             raise FileExistsError(f"--dataset.root={self.root} is a file, not a folder; choose another --dataset.root")
+        if self.root.is_dir() and is_experiment(self.root):  # its datasets are in its data/ folder, never at its top
+            raise FileExistsError(f"--dataset.root={self.root} holds an experiment (lerobot-blindfold-experiment's "
+                                  f"{EXPERIMENT_MARKER} or config.json), not a dataset; choose another --dataset.root")
         if self.root.exists() and not self._is_new() and not self.cfg.resume:
             raise FileExistsError(
                 f"{self.root} already exists; pass --resume=true to continue it or choose another --dataset.root"
@@ -318,7 +323,14 @@ def record(cfg: RecordConfig) -> dict[str, Any]:
 
 def main() -> None:
     # Every way this command ends short of a result is one line, the last of its output (config errors:
-    # lerobot_patches.plugin_errors makes LeRobot's parser print them so).
+    # lerobot_patches.plugin_errors makes LeRobot's parser print them so; a wrong flag or --x.type: check_flags,
+    # before LeRobot's parser would print its whole usage).
+    try:
+        check_flags(RecordConfig, sys.argv[1:], "lerobot-blindfold-record",
+                    lambda name: "lerobot-blindfold-record --help lists them, for the --x.type given")
+    except FlagError as err:
+        raise SystemExit(f"error: {err}") from None
+    root = next((value for name, value in split_args(sys.argv[1:]) if name == "dataset.root"), None)
     try:
         record()
     except RecordingInterrupted as err:
@@ -329,8 +341,9 @@ def main() -> None:
         raise SystemExit(130) from None
     except (DatasetBusyError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
-    except OSError as err:
-        raise SystemExit(f"error: {os_error_line(err)}") from None
+    except OSError as err:  # one line naming the path, and the flag when it is about the dataset's
+        where = f"--dataset.root={root}: " if root and on_path(err, Path(root)) else ""
+        raise SystemExit(f"error: {where}{os_error_line(err)}") from None
 
 
 if __name__ == "__main__":

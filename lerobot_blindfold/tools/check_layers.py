@@ -26,7 +26,7 @@ from pathlib import Path
 PACKAGE = "lerobot_blindfold"
 LAYERS: list[tuple[str, tuple[str, ...]]] = [  # lowest first
     ("simulators", ("procgen", "peg")),
-    ("shared", ("__init__", "registration", "levels", "ui", "lerobot_patches")),
+    ("shared", ("__init__", "registration", "levels", "ui", "lerobot_patches", "cli", "folders", "interrupts")),
     ("LeRobot glue", ("blindfolds", "envs", "policies")),
     ("experts", ("experts",)),
     ("recording", ("record",)),
