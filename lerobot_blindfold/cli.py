@@ -107,8 +107,8 @@ def check_flags(cls: type, args: Sequence[str], prog: str, help_for: Callable[[s
                 chosen_by: Sequence[str] | None = None, choices: dict[str, list[str]] | None = None) -> None:
     """Raise ``FlagError`` for the first flag of ``args`` that ``cls`` does not take, or a ``.type`` value it
     does not know: one line with the closest name and ``help_for(name)`` (default: ``PROG --help``). The types
-    are chosen by ``chosen_by`` (default ``args``; a preset's flags and the user's); ``choices`` narrows what a
-    ``.type`` takes (``{"env.type": [the games]}``)."""
+    are chosen by ``chosen_by`` (default ``args``; a preset's flags and the user's); ``choices`` narrows the names a
+    ``.type`` is shown to take (``{"env.type": [the games]}``) when its value is not a registered name at all."""
     flags = config_flags(cls, args if chosen_by is None else chosen_by)
     hint = help_for or (lambda name: f"{prog} --help lists them")
     for name, value in split_args(args):
@@ -121,8 +121,8 @@ def check_flags(cls: type, args: Sequence[str], prog: str, help_for: Callable[[s
             names = [n for n, f in flags.items() if not f.nested]
             raise FlagError(f"--{name} is not a flag of {prog}{_scope(name, flags)}"
                             f"{_did_you_mean(name, names, '; did you mean --')} ({hint(name)})")
-        valid = (choices or {}).get(name, flag.choices)
-        if valid and value is not None and value not in valid:
+        if flag.choices and value is not None and value not in flag.choices:  # a registered name the config's
+            valid = (choices or {}).get(name, flag.choices)  # own check refuses (aloha, not a game) says why itself
             near = _did_you_mean(value, valid, "; did you mean ")
             raise FlagError(f"--{name}={value} is not valid{near} (choose one of {valid})" if near
                             else f"--{name}={value} is not valid; choose one of {valid}")
@@ -188,10 +188,10 @@ def _doc(cls: type, name: str) -> str:
     return ""
 
 
-def parse_error_line(err: BaseException) -> str:
+def parse_error_line(err: BaseException, hint: str = "") -> str:
     """The one line for an error draccus raised decoding a command line: a config's own check as it says it
     (``lerobot_patches.plugin_errors`` hands it up as a DecodingError with its message), draccus's own as
-    ``--field: what went wrong`` (``--steps: Couldn't parse 'abc' into an int``)."""
+    ``--field: what went wrong`` + ``hint`` (``--steps: Couldn't parse 'abc' into an int (... --help ...)``)."""
     text = str(err).strip()
     first = text.splitlines()[0] if text else type(err).__name__
     tagged = re.match(r"`([^`]+)`: (.*)", first)
@@ -201,4 +201,4 @@ def parse_error_line(err: BaseException) -> str:
     cause = err.__cause__
     if detail.startswith("Failed when parsing") and cause is not None and str(cause).strip():
         detail = str(cause).strip().splitlines()[0]  # draccus's long "Failed when parsing value=..." wraps this
-    return f"--{tagged[1]}: {detail}"
+    return f"--{tagged[1]}: {detail}{hint}"

@@ -224,7 +224,7 @@ def parse_args(argv: list[str]) -> ExperimentConfig:
     except FlagError as err:
         raise SystemExit(f"error: {err}") from None
     except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own
-        raise SystemExit(f"error: {parse_error_line(err)}") from None
+        raise SystemExit(f"error: {parse_error_line(err, f' ({PROG} --help says what each flag takes)')}") from None
 
 
 def _without_help(argv: list[str]) -> list[str]:
@@ -280,8 +280,8 @@ def print_help(section: str, preset: str, args: list[str]) -> None:
     if section:
         choice = flags.get(f"{section}.type")
         if choice is not None and section == "env":
-            print(f"--env.type={choice.default}: {HELP_SECTIONS[section]}, one of {game_env_types()} (another one's "
-                  f"flags: --env.type=NAME --help=env); values as --preset={preset} sets them\n")
+            print(f"--env.type={choice.default}: {HELP_SECTIONS[section]}; values as --preset={preset} sets them")
+            print(f"(another game's flags: --env.type=NAME --help=env; the games: {', '.join(game_env_types())})\n")
         else:
             print(f"--{section}.<field>=VALUE: {HELP_SECTIONS[section]}; values as --preset={preset} sets them\n")
         _print_flags([f for n, f in flags.items() if n.startswith(f"{section}.") and n != f"{section}.type"
@@ -301,9 +301,10 @@ def print_help(section: str, preset: str, args: list[str]) -> None:
         flags["output_dir"].default = f"outputs/experiments/{preset}"
     _print_flags(top)
     print("\nnested configs, as LeRobot nests them:")
-    rows = [Flag(f"env.type={flags['env.type'].default}", doc=f"{HELP_SECTIONS['env']}: one of "
-                 f"{', '.join(game_env_types())}; its flags --env.<field>=VALUE: --help=env.")]
-    rows += [Flag(f"{name}.<field>=VALUE", doc=f"{what}: --help={name}.") for name, what in HELP_SECTIONS.items()
+    # "--help=SECTION" first: a long line is cut at its end
+    rows = [Flag(f"env.type={flags['env.type'].default}", doc=f"--help=env lists its --env.<field>=VALUE flags; "
+                 f"{HELP_SECTIONS['env']}: one of {', '.join(game_env_types())}")]
+    rows += [Flag(f"{name}.<field>=VALUE", doc=f"--help={name} lists them; {what}") for name, what in HELP_SECTIONS.items()
              if name != "env"]
     _print_flags(rows, values=False)
 
