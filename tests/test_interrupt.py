@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -90,20 +91,27 @@ def test_a_signal_to_the_driver_alone_stops_every_child_and_the_rerun_resumes(ti
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     out, log = tmp_path / "exp", tmp_path / "driver.log"
-    resume = f"to continue from it, run: lerobot-blindfold-experiment {' '.join(TINY)} --output_dir={out}"
+    resume = f"to continue from it, run: {shlex.join(['lerobot-blindfold-experiment', *TINY, f'--output_dir={out}'])}"
 
     # SIGTERM while the demonstrations are recorded (in the driver's worker threads): the recorders stop and put
     # what they finished into their datasets; the driver ends with the command that continues.
-    children = signal_when(start_driver(out, log), signal.SIGTERM, lambda _: any((out / "data").glob("*/meta")))
+    finished: dict[Path, int] = {}
+
+    def recorded(_) -> bool:  # an episode is in a dataset's journal (the recorder appends 50 at a time)
+        finished.update((root, len(list(root.glob(".journal/*.npz")))) for root in out.glob("data/[!.]*"))
+        return any(finished.values())
+
+    proc = start_driver(out, log)
+    children = signal_when(proc, signal.SIGTERM, recorded)
     lines = log.read_text().strip().splitlines()
-    assert lines[-1].startswith("error: interrupted (SIGTERM); ") and lines[-1].endswith(resume), lines[-5:]
-    assert "Traceback" not in log.read_text()
+    assert proc.returncode == 128 + signal.SIGTERM and lines[-1].startswith("error: interrupted (SIGTERM); ")
+    assert lines[-1].endswith(resume) and "Traceback" not in log.read_text(), lines[-5:]
     assert not [pid for pid in children if alive(pid)]
-    for root in (out / "data").iterdir():
-        if (root / "meta" / "blindfold.json").exists():  # made (a creation stopped half way leaves nothing)
-            meta = json.loads((root / "meta" / "blindfold.json").read_text())
-            assert not list((root / ".journal").glob("*.npz")) and not (root / ".snapshot").exists(), root
-            assert LeRobotDataset(f"local/{root.name}", root=root).num_episodes == len(meta["episodes"])
+    for root, journaled in finished.items():
+        meta = json.loads((root / "meta" / "blindfold.json").read_text())
+        assert not list(root.glob(".journal/*.npz")) and not (root / ".snapshot").exists(), root
+        assert len(meta["episodes"]) >= journaled  # what it had finished is in the dataset, which loads
+        assert LeRobotDataset(f"local/{root.name}", root=root).num_episodes == len(meta["episodes"])
 
     # SIGINT while lerobot-train runs: the trainings are stopped, not waited for (they would go on to their last
     # step; lerobot-train takes seconds to start, so a stopped one has not got far).
