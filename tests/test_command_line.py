@@ -83,6 +83,9 @@ def test_help_lists_the_experiments_flags_and_presets_one_line_each(capsys) -> N
     _, policy = output_of(capsys, lambda: parse_args(["--help=policy"]))
     assert any(line.lstrip().startswith("--policy.hidden_dim=256") for line in policy)
     assert all(len(line) <= 120 for line in lines + env + policy)
+    code, every = output_of(capsys, lambda: parse_args(["--help=all"]))  # LeRobot's own, for the chosen types
+    assert code == 0 and any("--policy.hidden_dim" in line for line in every)
+    assert any("--env.train_levels" in line for line in every)
 
 
 def test_help_and_a_wrong_flag_as_the_commands_print_them(tmp_path) -> None:

@@ -70,6 +70,7 @@ def test_tiny_experiment_end_to_end_and_resume(tiny_experiment) -> None:
     table = (out / "results.md").read_text()
     assert "| random (baseline, untrained) |" in table and "Selected checkpoints" in table
     assert "| informed | 6 |" in table and "| blindfolded | 6 |" in table
+    assert "**maze-tiny is a pipeline check" in table.split("\n| arm |")[0]  # its caption: the scores measure nothing
     for arm in (informed, blind):  # lerobot-train's loss and accuracy, read off its log every save_freq // 2 steps
         assert arm["training"]["steps"] == [2, 4, 6, 8] and arm["training"]["metric"] == "accuracy"
         assert all(0 <= v <= 1 for v in arm["training"]["value"]) and all(x > 0 for x in arm["training"]["loss"])
@@ -195,12 +196,14 @@ def test_a_folder_written_before_the_env_was_nested_resumes(tmp_path) -> None:
 
 
 @pytest.mark.slow
-def test_tiny_peg_experiment_end_to_end(tmp_path) -> None:
+def test_tiny_peg_experiment_end_to_end(tmp_path, capsys) -> None:
     """peg-tiny: both peg experts record, lerobot-train fits the camera+state GRU with its mixture head over a
     frozen trunk's cached features, and the evaluation reports success per shape on the training and the unseen
     shapes."""
     out = tmp_path / "peg"
     run_experiment(["--preset=peg-tiny", f"--output_dir={out}"])
+    note = "peg-tiny is a pipeline check: it runs every stage on tiny data for a few training steps, so its scores"
+    assert capsys.readouterr().out.strip().splitlines()[-1].startswith(f"note: {note}")  # said last on the console
     saved = json.loads((out / "results.json").read_text())
     assert saved["suites"] == ["train_shapes", "unseen_shapes"]
     informed, blind = saved["arms"]["informed"], saved["arms"]["blindfolded"]
@@ -225,6 +228,7 @@ def test_tiny_peg_experiment_end_to_end(tmp_path) -> None:
             assert len(arm["final_episode_successes"][suite]) == 2  # 1 seed x 2 attempts x 1 shape
     table = (out / "results.md").read_text()
     assert "train shapes square; unseen shapes circle" in table and "| arm | square | circle* |" in table
+    assert f"**{note}" in table.split("\n| arm |")[0]  # and in the table's caption
     # The checkpoint trained on cached features also runs under LeRobot's own `lerobot-eval` (live frames).
     checkpoint = out / "runs" / "blindfolded" / "seed0" / "checkpoints" / "last" / "pretrained_model"
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl", "WANDB_MODE": "disabled"}

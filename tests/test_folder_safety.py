@@ -123,5 +123,6 @@ def test_user_errors_on_output_dir_and_arms_are_one_line_before_anything(tmp_pat
                            f"--output_dir={parent / 'exp'}"], env={**os.environ, "HF_HUB_OFFLINE": "1"},
                           capture_output=True, text=True, timeout=300, preexec_fn=_no_root_override)
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert proc.stderr.strip().splitlines()[-1] == f"error: {parent / 'exp'}: Permission denied"
+    assert proc.stderr.strip().splitlines()[-1] == (f"error: cannot write --output_dir={parent / 'exp'}: {parent} is "
+                                                    "read-only; choose another --output_dir or make it writable")
     assert list(parent.iterdir()) == []
