@@ -186,6 +186,22 @@ def stop_on_signals() -> Iterator[None]:
             signal.signal(signum, old)
 
 
+@contextmanager
+def exit_past_lingering_threads() -> Iterator[None]:
+    """A SystemExit from the block ends the process even while a job thread has not unwound within the stop's
+    grace (the interpreter would wait for it at exit): its message printed, then ``os._exit``."""
+    try:
+        yield
+    except SystemExit as stop:
+        if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
+            if isinstance(stop.code, str):
+                print(stop.code, file=sys.stderr)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(stop.code if isinstance(stop.code, int) else 1)
+        raise
+
+
 # -- progress of the running trainings ----------------------------------------------------------------------------
 _STEP = re.compile(rb"(\d+)/(\d+) \[")
 

@@ -21,7 +21,6 @@ import shlex
 import shutil
 import signal
 import sys
-import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -40,7 +39,14 @@ from lerobot_blindfold.experiments.config import (
     parse_arm,
     samples_per_epoch,
 )
-from lerobot_blindfold.experiments.launch import Interrupted, Job, run_child, run_jobs, stop_on_signals
+from lerobot_blindfold.experiments.launch import (
+    Interrupted,
+    Job,
+    exit_past_lingering_threads,
+    run_child,
+    run_jobs,
+    stop_on_signals,
+)
 from lerobot_blindfold.experiments.presets import parse_args, pipeline_check_note
 from lerobot_blindfold.experiments.resume import (
     DRIVER_LOCK,
@@ -389,7 +395,7 @@ def run_experiment(argv: list[str] | None = None) -> dict[str, Any]:
         how = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
         print(f"error: interrupted ({how}); what was finished is saved in {out}; to continue from it, run: "
               f"{shlex.join(['lerobot-blindfold-experiment', *args])}", file=sys.stderr)
-        raise SystemExit(128 + signum) from None
+        raise SystemExit(128 + signum) from None  # a job thread still unwinding does not hold the exit: main()
     results["timings_s"]["wall_s"] = time.perf_counter() - t0
     print(f"\nwall time {results['timings_s']['wall_s']:.0f} s; outputs in {results['output_dir']}")
     if note:
@@ -398,17 +404,8 @@ def run_experiment(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 def main() -> None:
-    try:
+    with exit_past_lingering_threads():
         run_experiment()
-    except SystemExit as stop:
-        # A job thread that did not unwind in the stop's grace would hold the interpreter's exit: leave it.
-        if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
-            if isinstance(stop.code, str):
-                print(stop.code, file=sys.stderr)
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(stop.code if isinstance(stop.code, int) else 1)
-        raise
 
 
 if __name__ == "__main__":
