@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import textwrap
 from typing import Any
 
 import draccus
@@ -281,7 +282,8 @@ def print_help(section: str, preset: str, args: list[str]) -> None:
         choice = flags.get(f"{section}.type")
         if choice is not None and section == "env":
             print(f"--env.type={choice.default}: {HELP_SECTIONS[section]}; values as --preset={preset} sets them")
-            print(f"(another game's flags: --env.type=NAME --help=env; the games: {', '.join(game_env_types())})\n")
+            games = f"(another game's flags: --env.type=NAME --help=env; the games: {', '.join(game_env_types())})"
+            print(textwrap.fill(games, LINE, subsequent_indent=" ", break_on_hyphens=False) + "\n")  # users' games too
         else:
             print(f"--{section}.<field>=VALUE: {HELP_SECTIONS[section]}; values as --preset={preset} sets them\n")
         _print_flags([f for n, f in flags.items() if n.startswith(f"{section}.") and n != f"{section}.type"
