@@ -88,6 +88,16 @@ PRESETS: dict[str, list[str]] = {
         "--episodes_per_level=3", "--seeds=[0,1,2,3,4]", "--epochs=8", "--eval_points=4", "--batch_size=16",
         *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
+    # The paper's Table 8 at its data size on 2 CPU cores: 100 levels x 20 demonstrations, BC, BC-ext (the informed
+    # expert with as many demonstrations as give the blindfolded arm's total steps) and BF-BC, 5 seeds, 6
+    # checkpoints. maze-quick's network and 4 epochs per arm (with 5x the data per level, 5x its steps). Not yet
+    # measured: from maze-quick's cost per frame, ~1 h 45 min on the 2 cores behind its 7-minute runs and 3-5 h on
+    # one 3x slower per step (#32); `--expert_player=humanlike` for the people-like experts.
+    "maze-table8": [
+        *MAZE_100, "--arms=[informed,informed-ext,blindfolded]",
+        "--episodes_per_level=20", "--seeds=[0,1,2,3,4]", "--epochs=4", "--eval_points=6", "--batch_size=16",
+        *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
+    ],
     # A few minutes: the end-to-end test's preset.
     "maze-tiny": [
         "--env.type=blindfold_maze", "--env.train_levels=0:12", "--env.unseen_levels=1000:max",
@@ -163,6 +173,7 @@ PRESET_SUMMARIES: dict[str, str] = {
     "maze-quick": "the default: informed vs blindfolded on 100 maze levels, 3 seeds, 4 epochs (~14 min on 2 CPU cores)",
     "maze-cpu": "maze-quick's data with 5 seeds, up to 6 epochs, stopped on a plateau (~21 min on 2 CPU cores)",
     "heist-cpu": "heist on 100 levels, 3 demonstrations each, 5 seeds, 8 epochs (2 CPU cores)",
+    "maze-table8": "the paper's Table 8 on 2 CPU cores: BC, BC-ext, BF-BC, 100 maze levels x 20, 5 seeds (hours)",
     "maze-tiny": "a pipeline check: every stage on 12 levels for 30 steps (minutes); its scores measure nothing",
     "maze-paper": "the paper's maze protocol: 200 levels, 20 demonstrations each, 10 seeds, 40 epochs (a GPU job)",
     "heist-paper": "the paper's heist protocol: 200 levels, 20 demonstrations each, 10 seeds, 40 epochs (a GPU job)",
@@ -174,6 +185,12 @@ PRESET_SUMMARIES: dict[str, str] = {
     "peg-tiny": "a pipeline check: peg end to end for 6 steps (minutes); its scores measure nothing",
     "sweep-radius": "beyond the paper: the local view's radius from none to very small (~45 min on 2 CPU cores)",
 }
+
+# What the paper measured for a preset's protocol, shown beside its results (results.md, scores.png): (where,
+# {arm: (unseen-level score, its +-)}). Table 8: maze, 100 levels x 20 demonstrations, epoch 40, 10 seeds.
+TABLE_8 = ("the paper's Table 8 (100 levels x 20 demonstrations, epoch 40, 10 seeds)",
+           {"informed": (3.35, 0.29), "informed-ext": (3.65, 0.30), "blindfolded": (6.37, 0.47)})
+PAPER_SCORES: dict[str, tuple[str, dict[str, tuple[float, float]]]] = {"maze-table8": TABLE_8, "maze-100": TABLE_8}
 
 # The presets that check the pipeline (every stage runs, on tiny data for a few steps) and measure nothing, with
 # the preset that measures the same game; the console and results.md say so beside their scores.

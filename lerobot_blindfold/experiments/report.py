@@ -12,7 +12,7 @@ import draccus
 import numpy as np
 
 from lerobot_blindfold.experiments.config import ExperimentConfig, encode_config, env_from_config, samples_per_epoch
-from lerobot_blindfold.experiments.presets import pipeline_check_note
+from lerobot_blindfold.experiments.presets import PAPER_SCORES, pipeline_check_note
 from lerobot_blindfold.experiments.results import (
     ArmResult,
     BaselineResult,
@@ -80,7 +80,11 @@ def write_report(
     best = max(base, key=lambda n: base[n].final[train_suite][0]) if base else None
     comparisons, versus_baseline = {}, {}
     for name, data in arms.items():
-        if name != "informed" and "informed" in arms:
+        for ref in ("informed", "informed-ext"):  # BF-BC against BC and, as the paper's Table 8, against BC-ext
+            if name not in (ref, "informed", "informed-ext") and ref in arms:
+                comparisons[f"{name} - {ref}"] = compare(
+                    arms[ref].final_episode_successes[unseen], data.final_episode_successes[unseen], kind.per_success)
+        if name == "informed-ext" and "informed" in arms:
             comparisons[f"{name} - informed"] = compare(
                 arms["informed"].final_episode_successes[unseen], data.final_episode_successes[unseen],
                 kind.per_success)
@@ -228,6 +232,10 @@ def markdown(results: Results) -> str:
         tr, un = b.final[train], b.final[unseen]
         lines.append(f"| {name} (baseline, untrained) | | | | | | | {tr[0]:.2f} ± {tr[1]:.2f} | {un[0]:.2f} ± {un[1]:.2f} |")
     lines += _per_shape_table(results)
+    if results.preset in PAPER_SCORES:
+        where, scores = PAPER_SCORES[results.preset]
+        lines += ["", f"Beside {where}, on its unseen levels: " + ", ".join(
+            f"{arm} {m:.2f} ± {sd:.2f}" for arm, (m, sd) in scores.items()) + "."]
     lines += ["", "Selected checkpoints (best on the training suite, per seed): " + "; ".join(
         f"{name} {a.selected_steps} of {a.train_steps}" for name, a in results.arms.items()) + "."]
     stops = {name: a.stopped_at for name, a in results.arms.items() if any(x is not None for x in a.stopped_at)}
@@ -296,6 +304,8 @@ def plot_scores(results: Results, path: Path) -> None:
         for j, (name, b) in enumerate(results.baselines.items()):
             ax.axhline(b.final[suite][0], ls="--", lw=1.2, color=f"C{len(results.arms) + j}",
                        label=f"{name} (baseline)")
+        if suite == results.unseen_suite and results.preset in PAPER_SCORES:
+            _plot_paper(ax, results, PAPER_SCORES[results.preset][1])
         ax.set_title(suite.replace("_", " "))
         ax.set_xlabel("epoch (passes over the arm's demonstrations)" if by_epoch else "training step")
         ax.set_ylim(0, kind.max)
@@ -306,6 +316,18 @@ def plot_scores(results: Results, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def _plot_paper(ax: Any, results: Results, scores: dict[str, tuple[float, float]]) -> None:
+    """The paper's unseen-level scores as starred error bars just right of the last checkpoint, in the arms' colours."""
+    by_epoch = results.config.get("epochs") is not None
+    ends = [(a.curve_epochs if by_epoch else a.curves[results.unseen_suite].steps)[-1] for a in results.arms.values()]
+    x = max(ends) * 1.04
+    for i, name in enumerate(results.arms):
+        if name in scores:
+            m, sd = scores[name]
+            ax.errorbar([x], [m], yerr=[sd], marker="*", ms=11, color=f"C{i}", capsize=3, ls="none",
+                        label=f"{name}: the paper")
 
 
 def plot_exploration(results: Results, path: Path) -> None:
