@@ -95,7 +95,8 @@ class ExperimentConfig:
     policy: BlindfoldedBCConfig = field(default_factory=lambda: BlindfoldedBCConfig(device="cpu", push_to_hub=False))
     """The policy every arm trains: any field of ``blindfolded_bc`` as ``--policy.<field>=...`` (e.g.
     ``--policy.history=8 --policy.hidden_dim=128 --policy.optimizer_lr=1e-3``); lerobot-train gets each field set
-    differently from the policy's defaults. ``--policy.device`` (default cpu) also runs the evaluation."""
+    differently from the policy's defaults. ``--policy.device`` (default: the first of cuda, mps, xpu, cpu this
+    machine has, LeRobot's order) also runs the evaluation."""
     eval_episodes: int = 50
     """Episodes per suite and checkpoint, each its own level; for peg, per shape (the paper: 24)."""
     eval_batch_size: int = 50

@@ -205,10 +205,21 @@ def pipeline_check_note(preset: str) -> str | None:
             f"scores measure nothing (--preset={PIPELINE_CHECKS[preset]} measures).")
 
 
-# Before any preset: the experiment trains on the CPU unless told otherwise, and never pushes to the Hub.
-# (draccus rebuilds the nested policy from its class defaults once any --policy.* flag is given, so these are
-# flags rather than the field's default.)
-BASE_FLAGS = ["--policy.device=cpu", "--policy.push_to_hub=false"]
+# Before any preset: the experiment never pushes to the Hub. (draccus rebuilds the nested policy from its class
+# defaults once any --policy.* flag is given, so this is a flag rather than the field's default.)
+BASE_FLAGS = ["--policy.push_to_hub=false"]
+DEVICE_ORDER = "cuda, mps, xpu, cpu"  # LeRobot's own (lerobot.utils.device_utils.auto_select_torch_device)
+
+
+def device_flag(flags: list[str]) -> tuple[str, bool]:
+    """The --policy.device flag to put before the preset's and user's `flags`, and whether it was chosen here:
+    the first device of `DEVICE_ORDER` this machine has, unless a flag names one (that one wins)."""
+    given = [f.split("=", 1)[1] for f in flags if f.startswith("--policy.device=")]
+    if given:
+        return f"--policy.device={given[-1]}", False
+    from lerobot.utils.device_utils import auto_select_torch_device
+
+    return f"--policy.device={auto_select_torch_device().type}", True
 
 
 def parse_args(argv: list[str]) -> ExperimentConfig:
@@ -231,14 +242,17 @@ def parse_args(argv: list[str]) -> ExperimentConfig:
     env_type = [a for a in argv if a.startswith("--env.type=")]
     if env_type and env_type[-1] not in flags:  # another env: the preset's settings were for its own
         flags = [f for f in flags if not f.startswith("--env.")]
-    args = [f"--preset={preset}", *BASE_FLAGS, *flags, *argv]
     helps = [value or "" for name, value in split_args(argv) if name in ("help", "h")]
     if helps:
         print_help(helps[-1], preset, [f"--preset={preset}", *BASE_FLAGS, *flags, *_without_help(argv)])
         raise SystemExit(0)
+    device, chosen_here = device_flag([*flags, *argv])
+    args = [f"--preset={preset}", *BASE_FLAGS, device, *flags, *argv]
     try:
         check_flags(ExperimentConfig, argv, PROG, _help_for, chosen_by=args, choices={"env.type": game_env_types()})
-        return draccus.parse(ExperimentConfig, args=args)
+        cfg = draccus.parse(ExperimentConfig, args=args)
+        cfg.device_chosen_here = chosen_here  # not a field: the console says how the device was chosen
+        return cfg
     except FlagError as err:
         raise SystemExit(f"error: {err}") from None
     except draccus.utils.ParsingError as err:  # draccus hides the config's own message behind its own

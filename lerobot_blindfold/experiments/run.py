@@ -47,7 +47,7 @@ from lerobot_blindfold.experiments.launch import (
     run_jobs,
     stop_on_signals,
 )
-from lerobot_blindfold.experiments.presets import parse_args, pipeline_check_note
+from lerobot_blindfold.experiments.presets import DEVICE_ORDER, parse_args, pipeline_check_note
 from lerobot_blindfold.experiments.resume import (
     DRIVER_LOCK,
     AccumulatedTimings,
@@ -380,6 +380,9 @@ def run_experiment(argv: list[str] | None = None) -> dict[str, Any]:
     cfg = parse_args(args)
     out = cfg.output_dir or f"outputs/experiments/{cfg.preset}"
     note = pipeline_check_note(cfg.preset)
+    how = (f"the first of {DEVICE_ORDER} this machine has; --policy.device=... to choose"
+           if getattr(cfg, "device_chosen_here", False) else "as --policy.device says")
+    print(f"device: {cfg.policy.device} ({how})")
     t0 = time.perf_counter()
     try:
         with stop_on_signals():  # SIGINT, SIGTERM: every job stops now (launch.run_local), not when it is done
