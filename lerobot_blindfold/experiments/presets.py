@@ -217,9 +217,15 @@ def device_flag(flags: list[str]) -> tuple[str, bool]:
     given = [f.split("=", 1)[1] for f in flags if f.startswith("--policy.device=")]
     if given:
         return f"--policy.device={given[-1]}", False
-    from lerobot.utils.device_utils import auto_select_torch_device
+    import torch
 
-    return f"--policy.device={auto_select_torch_device().type}", True
+    # lerobot.utils.device_utils.auto_select_torch_device's order, without its log line (on a CPU a warning
+    # would come before a bad flag's one-line error).
+    for name, available in (("cuda", torch.cuda.is_available), ("mps", torch.backends.mps.is_available),
+                            ("xpu", torch.xpu.is_available)):
+        if available():
+            return f"--policy.device={name}", True
+    return "--policy.device=cpu", True
 
 
 def parse_args(argv: list[str]) -> ExperimentConfig:
