@@ -9,6 +9,11 @@ preprocessor); the rest is ``updt_s``. The share is data / (data + update); samp
     .venv/bin/python benchmarks/train_speed.py                     # both policies, 2 cores, workers 0 and 2
     .venv/bin/python benchmarks/train_speed.py --policies bc --workers 2 --steps 6
 
+Also printed: the policy's multiply-adds (MACs) per frame forward and per training step forward + backward,
+counted by torch's own FLOP counter (``torch.utils.flop_counter``, 2 FLOPs per MAC) on one real batch; the MACs
+per second the timed steps achieved; and this machine's peak, a large fp32 matmul timed in the same run on one
+core and on all the run's cores, so the distance from the hardware's limit is a printed ratio, not a guess.
+
 `blindfolded_bc`: batch 64 windows x history 32 (2048 frames per step), IMPALA 16/32/32, GRU `--hidden`
 (default 1024, the paper's maze size). ACT at a comparable size: ResNet-18 backbone (its smallest), one encoder
 / decoder / VAE layer of width 256, chunk 32 (as many action targets per sample as the BC window), batch 64.
@@ -50,13 +55,13 @@ def record_dataset(root: Path, levels: str, per_level: int) -> None:
 
 
 def policy_config(name: str, hidden: int, history: int, impala: list[int] | None = None,
-                  channels_last: bool = True) -> Any:
+                  channels_last: bool = True, bc_extra: dict[str, Any] | None = None) -> Any:
     if name == "bc":
         from lerobot_blindfold.policies.blindfolded_bc import BlindfoldedBCConfig
 
         extra = {"channels_last": channels_last} if hasattr(BlindfoldedBCConfig, "channels_last") else {}
         return BlindfoldedBCConfig(device="cpu", push_to_hub=False, hidden_dim=hidden, history=history,
-                                   impala_channels=impala or [16, 32, 32], **extra)
+                                   impala_channels=impala or [16, 32, 32], **extra, **(bc_extra or {}))
     from lerobot.policies.act.configuration_act import ACTConfig
 
     return ACTConfig(
@@ -64,6 +69,34 @@ def policy_config(name: str, hidden: int, history: int, impala: list[int] | None
         dim_feedforward=1024, n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1,
         pretrained_backbone_weights=None,
     )
+
+
+def matmul_peak_gmacs(threads: int, n: int = 2048, reps: int = 6) -> float:
+    """GMAC/s of an n x n fp32 matmul on `threads` threads (best of `reps`): what these cores can do at best."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b  # warm-up: BLAS's first call allocates
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t0)
+    torch.set_num_threads(before)
+    return n**3 / best / 1e9
+
+
+def count_macs(policy: Any, batch: dict[str, Any]) -> tuple[float, float]:
+    """(forward MACs, forward + backward MACs) of one training step on `batch`, by torch's FLOP counter."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as forward:
+        loss, _ = policy.forward(batch)
+    with FlopCounterMode(display=False) as backward:
+        loss.backward()
+    policy.zero_grad(set_to_none=True)
+    fwd = forward.get_total_flops() / 2
+    return fwd, fwd + backward.get_total_flops() / 2
 
 
 def measure(name: str, root: Path, args: argparse.Namespace, workers: int, layout: str = "nhwc",
@@ -87,7 +120,7 @@ def measure(name: str, root: Path, args: argparse.Namespace, workers: int, layou
     torch.manual_seed(0)
     cfg = TrainPipelineConfig(
         dataset=DatasetConfig(repo_id="local/bench_maze", root=str(root)),
-        policy=policy_config(name, args.hidden, args.history, args.impala, layout == "nhwc"), batch_size=args.batch, num_workers=workers,
+        policy=policy_config(name, args.hidden, args.history, args.impala, layout == "nhwc", args.bc_extra), batch_size=args.batch, num_workers=workers,
         steps=args.warmup + args.steps, output_dir=Path(tempfile.mkdtemp()) / "out",
     )
     cfg.validate()
@@ -106,9 +139,8 @@ def measure(name: str, root: Path, args: argparse.Namespace, workers: int, layou
     )
     batches = cycle(loader)
     policy.train()
-    data_s, update_s = [], []
-    for step in range(cfg.steps):
-        t0 = time.perf_counter()
+
+    def next_batch() -> dict[str, Any]:
         batch = next(batches)
         for key in dataset.meta.camera_keys:
             if key in batch and batch[key].dtype == torch.uint8:
@@ -116,7 +148,13 @@ def measure(name: str, root: Path, args: argparse.Namespace, workers: int, layou
         if name == "act":
             batch["action"] = batch["action"].to(torch.float32).unsqueeze(-1)
             batch["observation.state"] = torch.zeros(batch["action"].shape[0], 1)
-        batch = pre(batch)
+        return pre(batch)
+
+    fwd_macs, step_macs = count_macs(policy, next_batch())
+    data_s, update_s = [], []
+    for step in range(cfg.steps):
+        t0 = time.perf_counter()
+        batch = next_batch()
         t1 = time.perf_counter()
         loss, _ = policy.forward(batch)
         loss.backward()
@@ -139,6 +177,9 @@ def measure(name: str, root: Path, args: argparse.Namespace, workers: int, layou
         "frames_per_s": round(frames * len(data_s) / (data + update), 1),
         "params_M": round(sum(p.numel() for p in policy.parameters()) / 1e6, 2),
         "frames_per_step": frames,
+        "fwd_MMAC_per_frame": round(fwd_macs / frames / 1e6, 2),
+        "step_GMAC": round(step_macs / 1e9, 2),
+        "achieved_GMAC_s": round(step_macs * len(update_s) / update / 1e9, 2),
         "samples_per_s": round(args.batch * len(data_s) / (data + update), 2),
         "step_s": round((data + update) / len(data_s), 3),
         "data_wait_share": round(data / (data + update), 4),
@@ -165,6 +206,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--label", default="this checkout", help=argparse.SUPPRESS)
     parser.add_argument("--maze-quick", action="store_true",
                         help="maze-quick's settings: batch 16, history 8, hidden 128, IMPALA 8,16,16")
+    parser.add_argument("--cpu-presets", action="store_true",
+                        help="the 2-CPU presets' network (maze-quick, heist-cpu: presets.CPU_POLICY): batch 16, "
+                             "history 8, hidden 256, IMPALA 8,16,16 on frames pooled to 32 px, LayerNorm")
     parser.add_argument("--steps", type=int, default=8, help="timed steps per run")
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--cores", type=int, default=2, help="CPU cores the run is pinned to")
@@ -172,8 +216,12 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--levels", default="0:60", help="levels recorded for the dataset (once)")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
     args = parser.parse_args(argv)
+    args.bc_extra = None
     if args.maze_quick:
         args.batch, args.history, args.hidden, args.impala = 16, 8, 128, [8, 16, 16]
+    if args.cpu_presets:
+        args.batch, args.history, args.hidden, args.impala = 16, 8, 256, [8, 16, 16]
+        args.bc_extra = {"image_downsample": 2, "feature_norm": True}
 
     cores = sorted(os.sched_getaffinity(0))[: args.cores]
     os.sched_setaffinity(0, set(cores))  # DataLoader workers inherit the same cores
@@ -206,13 +254,19 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         rows += json.loads(out.read_text())
     rows += [measure(name, args.data_dir, args, w, layout, table) for name in args.policies for w in args.workers
              for table in args.frame_table for layout in (args.layouts if name == "bc" else ["-"])]
+    peak_one, peak_all = matmul_peak_gmacs(1), matmul_peak_gmacs(len(cores))
     for row in rows:
         row.setdefault("code", args.label)
+        if "achieved_GMAC_s" in row:  # a reference checkout older than the counter has none
+            row["of_peak"] = f"{row['achieved_GMAC_s'] / peak_all:.1%}"
     header = ("code", "policy", "layout", "frame_table", "workers", "params_M", "frames_per_step", "frames_per_s", "samples_per_s",
-              "step_s", "data_wait_share")
+              "step_s", "data_wait_share", "fwd_MMAC_per_frame", "step_GMAC", "achieved_GMAC_s", "of_peak")
     print("\n| " + " | ".join(header) + " |\n|" + "---|" * len(header))
     for row in rows:
-        print("| " + " | ".join(str(row[h]) for h in header) + " |")
+        print("| " + " | ".join(str(row.get(h, "-")) for h in header) + " |")
+    print(f"\npeak (a 2048 x 2048 fp32 matmul, best of 6, this run): {peak_one:.1f} GMAC/s on 1 core, "
+          f"{peak_all:.1f} GMAC/s on {len(cores)}; of_peak = achieved (forward + backward MACs of the timed steps "
+          f"/ their update time) / the {len(cores)}-core peak")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))
     return rows
