@@ -107,11 +107,15 @@ def test_a_signal_to_the_driver_alone_stops_every_child_and_the_rerun_resumes(ti
     assert proc.returncode == 128 + signal.SIGTERM and lines[-1].startswith("error: interrupted (SIGTERM); ")
     assert lines[-1].endswith(resume) and "Traceback" not in log.read_text(), lines[-5:]
     assert not [pid for pid in children if alive(pid)]
+    kept = 0
     for root, journaled in finished.items():
         meta = json.loads((root / "meta" / "blindfold.json").read_text())
         assert not list(root.glob(".journal/*.npz")) and not (root / ".snapshot").exists(), root
         assert len(meta["episodes"]) >= journaled  # what it had finished is in the dataset, which loads
-        assert LeRobotDataset(f"local/{root.name}", root=root).num_episodes == len(meta["episodes"])
+        if meta["episodes"]:  # a recorder stopped before its first episode has nothing LeRobot could load yet
+            assert LeRobotDataset(f"local/{root.name}", root=root).num_episodes == len(meta["episodes"])
+        kept += len(meta["episodes"])
+    assert kept > 0
 
     # SIGINT while lerobot-train runs: the trainings are stopped, not waited for (they would go on to their last
     # step; lerobot-train takes seconds to start, so a stopped one has not got far).
