@@ -27,6 +27,7 @@ from lerobot_blindfold.envs.configs import game_blindfold
 from lerobot_blindfold.experts.base import EpisodeControl
 from lerobot_blindfold.folders import EXPERIMENT_MARKER, is_experiment, on_path
 
+from .card import write_card
 from .config import RecordConfig, RecordDatasetConfig, as_applied, describe, first_difference, non_finite
 from .journal import (
     META_FILE,
@@ -126,6 +127,7 @@ class Recorder:
                 raise ValueError(f"cannot resume {self.root}: {field_name} is {ours!r} here but {theirs!r} in the "
                                  f"dataset; rerun with the dataset's value or choose another --dataset.root")
             check_consistent(self.root, len(meta["episodes"]))
+            write_card(self.root, self.cfg.dataset.repo_id)  # a dataset from before cards, or a card behind
             return meta
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -143,6 +145,7 @@ class Recorder:
             ds.finalize()
             meta = {**self.description, "format": 1, "episodes": []}
             atomic_write_json(staging / "meta" / META_FILE, meta)
+            write_card(staging, self.cfg.dataset.repo_id)
             os.replace(staging, self.root)  # onto an empty folder too: rename(2) replaces an empty directory
         except BaseException:  # an error or Ctrl-C half way: leave nothing of it
             shutil.rmtree(staging, ignore_errors=True)
@@ -180,6 +183,7 @@ class Recorder:
             meta["episodes"].append({**ep, "episode_index": index})
         atomic_write_json(self.root / "meta" / META_FILE, meta)
         drop_snapshot(self.root)  # the dataset now holds the batch: the journal entries can go
+        write_card(self.root, self.cfg.dataset.repo_id)  # derived; a kill before it leaves one a batch behind
         for path in fresh:
             path.unlink()
 
