@@ -301,9 +301,9 @@ def plot_scores(results: Results, path: Path) -> None:
             x = a.curve_epochs if by_epoch else c.steps
             ax.plot(x, mean, marker="o", label=name, color=f"C{i}")
             ax.fill_between(x, mean - std, mean + std, alpha=0.2, color=f"C{i}")
-        for j, (name, b) in enumerate(results.baselines.items()):
-            ax.axhline(b.final[suite][0], ls="--", lw=1.2, color=f"C{len(results.arms) + j}",
-                       label=f"{name} (baseline)")
+        for j, (name, b) in enumerate(results.baselines.items()):  # dashes of their own: equal ones both show
+            ax.axhline(b.final[suite][0], ls=(j * 4, (4, 4)), lw=1.6, color=f"C{len(results.arms) + j}",
+                       label=f"{name} (baseline, untrained): {b.final[suite][0]:.2f}")
         if suite == results.unseen_suite and results.preset in PAPER_SCORES:
             _plot_paper(ax, results, PAPER_SCORES[results.preset][1])
         ax.set_title(suite.replace("_", " "))
@@ -312,7 +312,10 @@ def plot_scores(results: Results, path: Path) -> None:
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(kind.label)
     axes[1].legend(fontsize=8)
-    fig.suptitle(f"{results.preset}: behavioural cloning of informed vs blindfolded experts")
+    seeds = len(results.config.get("seeds", []))
+    fig.suptitle(f"{results.preset}: behavioural cloning of informed vs blindfolded experts\n"
+                 f"each point a checkpoint: mean over {seeds} seeds, band ± 1 std over seeds; "
+                 f"{results.config.get('eval_episodes')} episodes per suite and seed", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -347,7 +350,8 @@ def plot_exploration(results: Results, path: Path) -> None:
         ax.bar(names, mean, yerr=[below, std], capsize=4, color=[f"C{i}" for i in range(len(names))])
         ax.set_title(title)
         ax.tick_params(axis="x", rotation=20)
-    fig.suptitle("what the demonstrations explored")
+    fig.suptitle("what the demonstrations explored: bar = mean over the arm's demonstrations, whisker = ± 1 std "
+                 "(cut at 0)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
