@@ -71,7 +71,7 @@ def policy_config(name: str, hidden: int, history: int, impala: list[int] | None
     )
 
 
-def matmul_peak_gmacs(threads: int, n: int = 2048, reps: int = 6) -> float:
+def matmul_peak_gmacs(threads: int, n: int = 2048, reps: int = 20) -> float:
     """GMAC/s of an n x n fp32 matmul on `threads` threads (best of `reps`): what these cores can do at best."""
     before = torch.get_num_threads()
     torch.set_num_threads(threads)
@@ -254,7 +254,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         rows += json.loads(out.read_text())
     rows += [measure(name, args.data_dir, args, w, layout, table) for name in args.policies for w in args.workers
              for table in args.frame_table for layout in (args.layouts if name == "bc" else ["-"])]
-    peak_one, peak_all = matmul_peak_gmacs(1), matmul_peak_gmacs(len(cores))
+    # Best of many: this VM's matmul timings vary by ~40% between bursts (best of 6 read 27-43 GMAC/s on one core).
+    peak_one = matmul_peak_gmacs(1)
+    peak_all = peak_one if len(cores) == 1 else matmul_peak_gmacs(len(cores))
     for row in rows:
         row.setdefault("code", args.label)
         if "achieved_GMAC_s" in row:  # a reference checkout older than the counter has none
@@ -264,7 +266,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     print("\n| " + " | ".join(header) + " |\n|" + "---|" * len(header))
     for row in rows:
         print("| " + " | ".join(str(row.get(h, "-")) for h in header) + " |")
-    print(f"\npeak (a 2048 x 2048 fp32 matmul, best of 6, this run): {peak_one:.1f} GMAC/s on 1 core, "
+    print(f"\npeak (a 2048 x 2048 fp32 matmul, best of 20, this run): {peak_one:.1f} GMAC/s on 1 core, "
           f"{peak_all:.1f} GMAC/s on {len(cores)}; of_peak = achieved (forward + backward MACs of the timed steps "
           f"/ their update time) / the {len(cores)}-core peak")
     if args.json:
