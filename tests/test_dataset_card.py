@@ -6,6 +6,7 @@ lerobot-dataset-viz)."""
 from __future__ import annotations
 
 import json
+import threading
 from pathlib import Path
 
 import pytest
@@ -13,6 +14,7 @@ from huggingface_hub import DatasetCard
 
 from lerobot_blindfold.blindfolds.config import LocalViewConfig, NoBlindfoldConfig
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig
+from lerobot_blindfold.record.card import card_text
 from lerobot_blindfold.record.recorder import Recorder
 
 from test_recorder import load, make_cfg
@@ -61,3 +63,31 @@ def test_an_experiments_datasets_carry_cards(tiny_experiment) -> None:
         card = DatasetCard.load(out / "data" / arm / "README.md")
         assert f"blindfold-{blindfold}" in card.data.tags
         assert structure(card) == json.loads((out / "data" / arm / "meta" / "info.json").read_text())
+
+
+def test_cards_made_in_threads_at_once(tmp_path) -> None:
+    """An experiment records its arms in parallel threads: each makes a card while huggingface_hub's package
+    check may not have run yet (it caches "not installed" while it looks, and raised ImportError in the other
+    thread)."""
+    from huggingface_hub.utils import _runtime
+
+    root = tmp_path / "ds"
+    Recorder(make_cfg(root, InformedExpertConfig(), NoBlindfoldConfig(), levels="0:1")).run()
+    errors: list[BaseException] = []
+    for _ in range(5):
+        _runtime._package_versions.pop("jinja", None)  # as in a fresh process
+        start = threading.Barrier(8)
+
+        def make() -> None:
+            start.wait()
+            try:
+                card_text(root)
+            except BaseException as err:  # noqa: BLE001
+                errors.append(err)
+
+        threads = [threading.Thread(target=make) for _ in range(8)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    assert not errors, errors[0]

@@ -10,10 +10,15 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
 CARD_FILE = "README.md"
+# huggingface_hub's package check (is_jinja_available, behind DatasetCard.from_template) caches "N/A" before it
+# looks the version up, so a second thread asking meanwhile reads "not installed" and raises ImportError: two
+# recordings of an experiment starting together did. Cards are made one at a time.
+_CARD_LOCK = threading.Lock()
 PAPER = "https://arxiv.org/abs/2510.24194"  # Zisselman et al., Blindfolded Experts Generalize Better (NeurIPS 2025)
 
 
@@ -62,8 +67,9 @@ def card_text(root: Path, repo_id: str | None = None) -> str:
         "```",
     ])
     public = repo_id if repo_id and not repo_id.startswith("local/") else None  # the Hub's viewer link: a real id
-    card = create_lerobot_dataset_card(tags=tags, dataset_info=DatasetInfo.from_dict(info), repo_id=public,
-                                       dataset_description=description, paper=PAPER)
+    with _CARD_LOCK:
+        card = create_lerobot_dataset_card(tags=tags, dataset_info=DatasetInfo.from_dict(info), repo_id=public,
+                                           dataset_description=description, paper=PAPER)
     return str(card)
 
 
