@@ -208,7 +208,8 @@ def pipeline_check_note(preset: str) -> str | None:
 # Before any preset: the experiment never pushes to the Hub. (draccus rebuilds the nested policy from its class
 # defaults once any --policy.* flag is given, so this is a flag rather than the field's default.)
 BASE_FLAGS = ["--policy.push_to_hub=false"]
-DEVICE_ORDER = "cuda, mps, xpu, cpu"  # LeRobot's own (lerobot.utils.device_utils.auto_select_torch_device)
+DEVICES = ("cuda", "mps", "xpu", "cpu")  # LeRobot's order (lerobot.utils.device_utils.auto_select_torch_device)
+DEVICE_ORDER = ", ".join(DEVICES)
 
 
 def device_flag(flags: list[str]) -> tuple[str, bool]:
@@ -219,13 +220,11 @@ def device_flag(flags: list[str]) -> tuple[str, bool]:
         return f"--policy.device={given[-1]}", False
     import torch
 
-    # lerobot.utils.device_utils.auto_select_torch_device's order, without its log line (on a CPU a warning
-    # would come before a bad flag's one-line error).
-    for name, available in (("cuda", torch.cuda.is_available), ("mps", torch.backends.mps.is_available),
-                            ("xpu", torch.xpu.is_available)):
-        if available():
-            return f"--policy.device={name}", True
-    return "--policy.device=cpu", True
+    # LeRobot's auto_select_torch_device without its log line (on a CPU a warning would come before a bad flag's
+    # one-line error).
+    available = {"cuda": torch.cuda.is_available, "mps": torch.backends.mps.is_available,
+                 "xpu": torch.xpu.is_available, "cpu": lambda: True}
+    return f"--policy.device={next(d for d in DEVICES if available[d]())}", True
 
 
 def parse_args(argv: list[str]) -> ExperimentConfig:

@@ -80,14 +80,11 @@ def write_report(
     best = max(base, key=lambda n: base[n].final[train_suite][0]) if base else None
     comparisons, versus_baseline = {}, {}
     for name, data in arms.items():
-        for ref in ("informed", "informed-ext"):  # BF-BC against BC and, as the paper's Table 8, against BC-ext
-            if name not in (ref, "informed", "informed-ext") and ref in arms:
-                comparisons[f"{name} - {ref}"] = compare(
-                    arms[ref].final_episode_successes[unseen], data.final_episode_successes[unseen], kind.per_success)
-        if name == "informed-ext" and "informed" in arms:
-            comparisons[f"{name} - informed"] = compare(
-                arms["informed"].final_episode_successes[unseen], data.final_episode_successes[unseen],
-                kind.per_success)
+        # Every blindfolded arm against BC and, as the paper's Table 8, against BC-ext; BC-ext against BC.
+        refs = {"informed": (), "informed-ext": ("informed",)}.get(name, ("informed", "informed-ext"))
+        for ref in (r for r in refs if r in arms):
+            comparisons[f"{name} - {ref}"] = compare(
+                arms[ref].final_episode_successes[unseen], data.final_episode_successes[unseen], kind.per_success)
         if best is not None:
             c = compare(base[best].episode_successes[unseen], data.final_episode_successes[unseen], kind.per_success)
             c.above = bool(c.diff > 0 and c.p_value < 0.05)
@@ -295,17 +292,19 @@ def plot_scores(results: Results, path: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for ax, suite in zip(axes, results.suites, strict=True):
         by_epoch = results.config.get("epochs") is not None
+        x_end = 0.0
         for i, (name, a) in enumerate(results.arms.items()):
             c = a.curves[suite]
             mean, std = np.array(c.mean), np.array(c.std)
             x = a.curve_epochs if by_epoch else c.steps
+            x_end = max(x_end, x[-1])
             ax.plot(x, mean, marker="o", label=name, color=f"C{i}")
             ax.fill_between(x, mean - std, mean + std, alpha=0.2, color=f"C{i}")
         for j, (name, b) in enumerate(results.baselines.items()):  # dashes of their own: equal ones both show
             ax.axhline(b.final[suite][0], ls=(j * 4, (4, 4)), lw=1.6, color=f"C{len(results.arms) + j}",
                        label=f"{name} (baseline, untrained): {b.final[suite][0]:.2f}")
         if suite == results.unseen_suite and results.preset in PAPER_SCORES:
-            _plot_paper(ax, results, PAPER_SCORES[results.preset][1])
+            _plot_paper(ax, results, PAPER_SCORES[results.preset][1], x_end * 1.04)
         ax.set_title(suite.replace("_", " "))
         ax.set_xlabel("epoch (passes over the arm's demonstrations)" if by_epoch else "training step")
         ax.set_ylim(0, kind.max)
@@ -321,11 +320,9 @@ def plot_scores(results: Results, path: Path) -> None:
     plt.close(fig)
 
 
-def _plot_paper(ax: Any, results: Results, scores: dict[str, tuple[float, float]]) -> None:
-    """The paper's unseen-level scores as starred error bars just right of the last checkpoint, in the arms' colours."""
-    by_epoch = results.config.get("epochs") is not None
-    ends = [(a.curve_epochs if by_epoch else a.curves[results.unseen_suite].steps)[-1] for a in results.arms.values()]
-    x = max(ends) * 1.04
+def _plot_paper(ax: Any, results: Results, scores: dict[str, tuple[float, float]], x: float) -> None:
+    """The paper's unseen-level scores as starred error bars at `x` (just right of the last checkpoint), in the
+    arms' colours."""
     for i, name in enumerate(results.arms):
         if name in scores:
             m, sd = scores[name]

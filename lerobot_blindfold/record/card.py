@@ -35,13 +35,16 @@ def _tasks(root: Path) -> list[str]:
     return [str(t) for t in pd.read_parquet(path).index]
 
 
-def card_text(root: Path, repo_id: str | None = None) -> str:
-    """The card of the dataset at ``root`` (its meta/info.json and meta/blindfold.json), as text."""
+def card_text(root: Path, repo_id: str | None = None, meta: dict[str, Any] | None = None) -> str:
+    """The card of the dataset at ``root`` (its meta/info.json, and meta/blindfold.json unless the caller holds
+    it as `meta`), as text."""
     from lerobot.datasets.utils import DatasetInfo, create_lerobot_dataset_card
 
     info = json.loads((root / "meta" / "info.json").read_text())
-    described = json.loads((root / "meta" / "blindfold.json").read_text())
-    episodes = described.pop("episodes", [])
+    if meta is None:
+        meta = json.loads((root / "meta" / "blindfold.json").read_text())
+    described = {k: v for k, v in meta.items() if k != "episodes"}
+    episodes = meta.get("episodes", [])
     env, expert, blindfold = described.get("env", {}), described.get("expert", {}), described.get("blindfold", {})
     game = env.get("game") or env.get("type", "unknown")
     player = expert.get("player") if isinstance(expert, dict) else None
@@ -73,9 +76,10 @@ def card_text(root: Path, repo_id: str | None = None) -> str:
     return str(card)
 
 
-def write_card(root: Path, repo_id: str | None = None) -> None:
-    """Write (atomically) the card of the dataset at ``root`` into ``root/README.md``."""
+def write_card(root: Path, repo_id: str | None = None, meta: dict[str, Any] | None = None) -> None:
+    """Write (atomically) the card of the dataset at ``root`` into ``root/README.md`` (`meta`: its blindfold.json
+    as the recorder holds it, so a large one is not read back)."""
     path = root / CARD_FILE
     tmp = path.with_name(f".{CARD_FILE}.tmp")
-    tmp.write_text(card_text(root, repo_id))
+    tmp.write_text(card_text(root, repo_id, meta))
     os.replace(tmp, path)

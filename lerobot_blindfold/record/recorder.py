@@ -127,7 +127,7 @@ class Recorder:
                 raise ValueError(f"cannot resume {self.root}: {field_name} is {ours!r} here but {theirs!r} in the "
                                  f"dataset; rerun with the dataset's value or choose another --dataset.root")
             check_consistent(self.root, len(meta["episodes"]))
-            write_card(self.root, self.cfg.dataset.repo_id)  # a dataset from before cards, or a card behind
+            write_card(self.root, self.cfg.dataset.repo_id, meta)  # a dataset from before cards, or a card behind
             return meta
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -145,7 +145,7 @@ class Recorder:
             ds.finalize()
             meta = {**self.description, "format": 1, "episodes": []}
             atomic_write_json(staging / "meta" / META_FILE, meta)
-            write_card(staging, self.cfg.dataset.repo_id)
+            write_card(staging, self.cfg.dataset.repo_id, meta)
             os.replace(staging, self.root)  # onto an empty folder too: rename(2) replaces an empty directory
         except BaseException:  # an error or Ctrl-C half way: leave nothing of it
             shutil.rmtree(staging, ignore_errors=True)
@@ -183,7 +183,7 @@ class Recorder:
             meta["episodes"].append({**ep, "episode_index": index})
         atomic_write_json(self.root / "meta" / META_FILE, meta)
         drop_snapshot(self.root)  # the dataset now holds the batch: the journal entries can go
-        write_card(self.root, self.cfg.dataset.repo_id)  # derived; a kill before it leaves one a batch behind
+        write_card(self.root, self.cfg.dataset.repo_id, meta)  # derived; a kill before it leaves one a batch behind
         for path in fresh:
             path.unlink()
 
