@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import socket
 import threading
 import time
@@ -18,7 +19,7 @@ from serve_helpers import Client, enrol, make_study, status
 
 from lerobot_blindfold.serve.assignment import plan_for
 from lerobot_blindfold.serve.bot import ServerProcess, make_bots, play
-from lerobot_blindfold.serve.connections import ConnectionLimits
+from lerobot_blindfold.serve.connections import FILES_MARGIN, ConnectionLimits
 from lerobot_blindfold.serve.half_open import HalfOpenConnections
 from lerobot_blindfold.serve.server import ServerThread
 from lerobot_blindfold.serve.study import StudyConfig
@@ -75,7 +76,8 @@ def test_one_address_holds_at_most_its_share_and_everyone_else_plays_on(tmp_path
 def test_held_connections_under_a_low_descriptor_limit_leave_the_journal_its_descriptors(tmp_path) -> None:
     """The probe's attack: 400 connections whose headers never finish, held (reopened whenever closed) while
     participants play, against a server whose descriptor limit is 256. Every episode is journaled, nothing
-    fails for want of a descriptor, and a new request is answered at once (a 503 while the server is full)."""
+    fails for want of a descriptor, a new request is answered at once (a 503 while the server is full), and the
+    descriptors the server holds (sampled) never reach into the margin kept for the datasets' files."""
     study = {**make_study().to_dict(), "participants": 2, "max_steps": 30}
     study_file = tmp_path / "study.json"
     study_file.write_text(json.dumps(study))
@@ -103,10 +105,15 @@ def test_held_connections_under_a_low_descriptor_limit_leave_the_journal_its_des
             stats, _ = await asyncio.gather(play(bots, 600), attack_while_they_play())
             return stats
 
+        peak = DescriptorPeak(server.proc.pid)
         try:
-            stats = asyncio.run(go())
+            with peak:
+                stats = asyncio.run(go())
         finally:
             stranger.stop()
+        # connections (held and being refused) stay below the limit less the files' margin; a CI run once saw
+        # EMFILE when refusals in flight were under-counted (two accept batches kept where three can be open)
+        assert 0 < peak.max <= 256 - FILES_MARGIN, peak.max
         assert stranger.stats.refused > 0, stranger.stats  # the cap closed the excess as they came
         assert set(answered) <= {200, 503}, answered
         for s in stats:
@@ -118,6 +125,30 @@ def test_held_connections_under_a_low_descriptor_limit_leave_the_journal_its_des
     rows = [json.loads((tmp_path / "study" / "data" / k / "meta" / "blindfold.json").read_text())["episodes"]
             for k in ("maze_masked", "maze_unmasked")]
     assert sum(len(r) for r in rows) == sum(len(s.ended) for s in stats) == planned  # none lost, none twice
+
+
+class DescriptorPeak:
+    """The most descriptors a process held, sampled from /proc every millisecond in a thread, while in ``with``."""
+
+    def __init__(self, pid: int) -> None:
+        self.fd_dir, self.max = Path(f"/proc/{pid}/fd"), 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+
+    def __enter__(self) -> DescriptorPeak:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _sample(self) -> None:
+        while not self._stop.wait(0.001):
+            try:
+                self.max = max(self.max, len(os.listdir(self.fd_dir)))
+            except OSError:  # the server exited
+                return
 
 
 def _answer(url: str) -> int:

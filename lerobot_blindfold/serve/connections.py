@@ -21,7 +21,8 @@ protocol with the two added, handed to uvicorn as its ``http`` protocol class:
   (a participant who joined: one per token, a second tab replaces the first) counts in the total only.
 
 The total is kept under the process's descriptor limit (``RLIMIT_NOFILE``) less what the server has open at
-start, twice the accept backlog and a margin for the datasets' files, so the journal always finds a descriptor.
+start, the connections being refused (``ACCEPT_BATCHES_IN_FLIGHT`` accept batches) and a margin for the datasets'
+files, so the journal always finds a descriptor.
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ from typing import Any
 
 log = logging.getLogger("lerobot_blindfold.serve")
 FILES_MARGIN = 64  # descriptors kept for the datasets (journal, parquet, metadata) above what is open at start
+# asyncio accepts up to ``backlog`` connections per pass of its loop and a refused one holds its descriptor for three
+# passes (the accept task, connection_made, connection_lost): under a flood three batches are open at once; one spare
+ACCEPT_BATCHES_IN_FLIGHT = 4
 REFUSED = (b"HTTP/1.1 503 Service Unavailable\r\ncontent-type: text/plain; charset=utf-8\r\nconnection: close\r\n"
            b"retry-after: 5\r\ncontent-length: 24\r\n\r\ntoo many connections now")
 
@@ -54,8 +58,9 @@ class ConnectionLimits:
     """Open plain-HTTP connections per client address (a trusted proxy's excepted); 0: no per-address cap."""
     max_header_bytes: int = 8192
     """A request's line and headers (uvicorn's ``h11_max_incomplete_event_size``); ours need well under 2 KiB."""
-    backlog: int = 64
-    """Connections the kernel queues before they are accepted; also how many asyncio accepts in one go."""
+    backlog: int = 32
+    """Connections the kernel queues before they are accepted; also how many asyncio accepts in one go (the
+    descriptors kept for connections being refused are ``ACCEPT_BATCHES_IN_FLIGHT`` times this)."""
 
     def __post_init__(self) -> None:
         if not self.header_timeout_s > 0 or not self.idle_timeout_s > 0:
@@ -69,12 +74,12 @@ class ConnectionLimits:
 
     def total(self) -> int:
         """``max_connections``, or what the descriptor limit leaves: the limit less the descriptors open now,
-        twice the accept backlog (asyncio accepts up to ``backlog`` connections before the cap sees one, and
-        the batch before may still be closing) and ``FILES_MARGIN``."""
+        ``ACCEPT_BATCHES_IN_FLIGHT`` accept batches (connections accepted before the cap sees them, and refused
+        ones still closing) and ``FILES_MARGIN``."""
         if self.max_connections is not None:
             return self.max_connections
         limit, open_now = _descriptor_limit(), _open_descriptors()
-        left = limit - open_now - 2 * self.backlog - FILES_MARGIN
+        left = limit - open_now - ACCEPT_BATCHES_IN_FLIGHT * self.backlog - FILES_MARGIN
         if left < 8:
             raise ValueError(f"the descriptor limit (ulimit -n {limit}) leaves {left} connections to the server "
                              f"({open_now} descriptors open); raise it (ulimit -n 1024) or pass "
