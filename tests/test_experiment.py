@@ -34,6 +34,10 @@ def test_tiny_experiment_end_to_end_and_resume(tiny_experiment) -> None:
     out, results = tiny_experiment
     saved = json.loads((out / "results.json").read_text())
     assert saved["arms"].keys() == {"informed", "blindfolded"}
+    # where the numbers came from, for the results page: the command as run, this checkout, this machine
+    prov = saved["provenance"]
+    assert prov["command"].startswith("lerobot-blindfold-experiment --preset=maze-tiny ") and prov["wall_s"] > 0
+    assert prov["device"] == "cpu" and " cores of " in prov["machine"] and prov["commit"]
     informed, blind = saved["arms"]["informed"], saved["arms"]["blindfolded"]
     assert informed["demonstrations"] == blind["demonstrations"] == 6
     assert informed["demo_success"] == blind["demo_success"] == 1.0

@@ -95,6 +95,8 @@ class Results:
     unseen_comparisons: dict[str, Comparison]  # "<arm> - informed"
     unseen_vs_best_baseline: dict[str, Comparison]  # "<arm> - <best baseline>"
     timings_s: dict[str, float]
+    provenance: dict[str, Any] = field(default_factory=dict)
+    """The run's commit, machine, device, command and wall (``results_page.provenance``); {}: not recorded."""
 
     @property
     def train_suite(self) -> str:
@@ -113,6 +115,8 @@ class Results:
         for arm in out["arms"].values():
             if not arm["training"]["steps"]:
                 arm["training"] = {}
+        if not out["provenance"]:  # written with the report, added once the run's wall is known
+            del out["provenance"]
         return out
 
     @classmethod
@@ -130,5 +134,5 @@ class Results:
             best_baseline=data.get("best_baseline"),
             unseen_comparisons={n: Comparison(**c) for n, c in data["unseen_comparisons"].items()},
             unseen_vs_best_baseline={n: Comparison(**c) for n, c in data.get("unseen_vs_best_baseline", {}).items()},
-            timings_s=data.get("timings_s", {}),
+            timings_s=data.get("timings_s", {}), provenance=data.get("provenance", {}),
         )

@@ -48,6 +48,7 @@ from lerobot_blindfold.experiments.launch import (
     stop_on_signals,
 )
 from lerobot_blindfold.experiments.presets import DEVICE_ORDER, parse_args, pipeline_check_note
+from lerobot_blindfold.experiments.results_page import provenance
 from lerobot_blindfold.experiments.resume import (
     DRIVER_LOCK,
     AccumulatedTimings,
@@ -398,8 +399,12 @@ def run_experiment(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"error: interrupted ({how}); what was finished is saved in {out}; to continue from it, run: "
               f"{shlex.join(['lerobot-blindfold-experiment', *args])}", file=sys.stderr)
         raise SystemExit(128 + signum) from None  # a job thread still unwinding does not hold the exit: main()
-    results["timings_s"]["wall_s"] = time.perf_counter() - t0
-    print(f"\nwall time {results['timings_s']['wall_s']:.0f} s; outputs in {results['output_dir']}")
+    wall = time.perf_counter() - t0
+    results["timings_s"]["wall_s"] = results["timings_s"].get("wall_s", 0.0) + wall  # over resumes, as jobs_s
+    # where these numbers came from, for the results page (lerobot-blindfold-results add)
+    results["provenance"] = provenance(args, results["timings_s"]["wall_s"], cfg.policy.device)
+    (Path(results["output_dir"]) / "results.json").write_text(json.dumps(results, indent=1))
+    print(f"\nwall time {wall:.0f} s; outputs in {results['output_dir']}")
     if note:
         print(f"note: {note}")
     return results
