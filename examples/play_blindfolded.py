@@ -23,16 +23,18 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from lerobot_blindfold.blindfolds.config import BlindfoldConfig  # noqa: E402
 from lerobot_blindfold.envs.configs import BlindfoldHeistEnv, BlindfoldMazeEnv, BlindfoldPegEnv  # noqa: E402
 from lerobot_blindfold.experts.config import InformedExpertConfig  # noqa: E402
+from lerobot_blindfold.pictures import sheet  # noqa: E402
 from lerobot_blindfold.record.sources import make_source  # noqa: E402
 
 
-def images(frame: dict) -> list[np.ndarray]:
-    """The HxWx3 uint8 images of a frame or a view, in key order."""
-    return [v for _, v in sorted(frame.items()) if isinstance(v, np.ndarray) and v.dtype == np.uint8 and v.ndim == 3]
+def images(frame: dict) -> dict[str, np.ndarray]:
+    """The HxWx3 uint8 images of a frame or a view, by key, in key order."""
+    return {k: v for k, v in sorted(frame.items())
+            if isinstance(v, np.ndarray) and v.dtype == np.uint8 and v.ndim == 3}
 
 
-def play(env_cfg, blindfold: BlindfoldConfig, steps: int) -> np.ndarray:
-    """A (steps x [raw | operator]) grid of frames from the informed expert's first episode."""
+def play(env_cfg, blindfold: BlindfoldConfig, steps: int) -> Image.Image:
+    """A labelled (steps x [raw | operator]) sheet of frames from the informed expert's first episode."""
     source = make_source(env_cfg)
     env = source.make_env()
     pipeline = blindfold.pipeline(source.game)
@@ -40,18 +42,19 @@ def play(env_cfg, blindfold: BlindfoldConfig, steps: int) -> np.ndarray:
     spec = source.plan(1, 0)[0]
     obs = source.reset(env, spec)
     expert.reset(spec.seed)
-    rows = []
+    rows, captions = [], []
     for _ in range(steps):
         view = pipeline(source.view(env, obs, False))
         raw = source.frame(obs, np.zeros(6), 0.0, False, spec)  # the dataset's frame (action unused here)
-        rows.append(np.concatenate([*images(raw), np.full((images(raw)[0].shape[0], 4, 3), 255, np.uint8),
-                                    *images(view)], axis=1))
+        rows.append([*images(raw).values(), *images(view).values()])
+        captions = [f"recorded: {k}" for k in images(raw)] + [f"operator sees: {k}" for k in images(view)]
         action = expert.act(view, env if expert.privileged else None)
         obs, _, terminated, truncated, _ = env.step(source.to_env_action(action))
         if terminated or truncated:
             break
     env.close()
-    return np.concatenate(rows, axis=0)
+    return sheet(rows, captions, row_labels=[f"step {k}" for k in range(len(rows))],
+                 title=f"{source.game}: what the dataset stores (left), what the operator sees (right)")
 
 
 def main() -> None:
@@ -69,9 +72,9 @@ def main() -> None:
         "peg": BlindfoldPegEnv(train_shapes="square", image_size=64),
     }
     for game, env_cfg in games.items():
-        grid = play(env_cfg, env_cfg.facts.blindfold, args.steps)  # the game's own blindfold
+        picture = play(env_cfg, env_cfg.facts.blindfold, args.steps)  # the game's own blindfold
         path = out / f"{game}.png"
-        Image.fromarray(grid).save(path)
+        picture.save(path)
         print(f"{game}: raw frames (left) and the operator's view (right) -> {path}")
 
 

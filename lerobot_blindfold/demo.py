@@ -15,6 +15,7 @@ from PIL import Image, ImageDraw
 from lerobot_blindfold.blindfolds.config import NoBlindfoldConfig
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experts.config import BlindfoldedExpertConfig, InformedExpertConfig, RandomExpertConfig
+from lerobot_blindfold.pictures import sheet
 from lerobot_blindfold.record.procgen_source import ProcgenSource
 
 
@@ -64,11 +65,12 @@ def main() -> None:
     draw = ImageDraw.Draw(panels[2])
     for name, colour in (("informed", (0, 200, 255)), ("blindfolded", (255, 60, 60))):
         draw.line([(c, r) for r, c in trails[name]], fill=colour, width=6 if name == "blindfolded" else 10)
-    sheet = Image.new("RGB", (512 * 3 + 20, 512), "white")
-    for k, panel in enumerate(panels):
-        sheet.paste(panel, (k * 522, 0))
+    picture = sheet([panels], [f"level {shown} as a sighted person sees it", "the blindfolded operator's view",
+                               "paths: informed (blue), blindfolded (red)"],
+                    title=f"maze level {shown}: the informed expert took {len(trails['informed']) - 1} steps, the "
+                          f"blindfolded one {len(trails['blindfolded']) - 1}")
     args.out.mkdir(parents=True, exist_ok=True)
-    sheet.save(args.out / "demo.png")
+    picture.save(args.out / "demo.png")
     print(f"wrote {args.out / 'demo.png'} (level {shown}: full view | blindfolded view | informed (blue) and "
           f"blindfolded (red) paths)")
 

@@ -19,7 +19,8 @@ PRODUCES = {  # file each example must leave under its outputs/examples/, and li
     "record_and_inspect.py": ("maze_bf/meta/blindfold.json", "first stored frame equals the raw observation: True"),
     "train_and_evaluate.py": ("train_and_evaluate/checkpoints/last/pretrained_model/model.safetensors",
                               "unseen_levels: mean return"),
-    "custom_blindfold.py": ("custom_blindfold/experiment/results.json", "'type': 'cone'", "the cone arm: 2 demonstrations"),
+    "custom_blindfold.py": ("custom_blindfold/experiment/results.json", "'type': 'cone'", "the cone arm: 2 demonstrations",
+                            "the blindfolded expert took"),
     "results_notebook.py": ("results_notebook.png", "random-moves (baseline)"),
 }
 

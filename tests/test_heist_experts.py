@@ -252,3 +252,22 @@ def test_levels_differing_outside_the_view_give_the_same_actions_until_seen() ->
             if ta or tb:
                 break
     assert diverged > 0 and informed_early > 0
+
+
+def test_perception_reads_only_the_pixels_a_blindfold_says_it_lit() -> None:
+    """``view_lit``: all lit reads as the whole frame; with the right half dark, fewer cells are read, each
+    right, and the gem is read only where it lies in the lit half."""
+    env, perception = HeistEnv(), HeistPerception()
+    for level in range(10):
+        obs, _ = env.reset(options={"level_seed": level})
+        centre = np.array(env.agent_pixel(64)) / 64
+        whole = perception.look(obs["pixels"], centre, None)
+        every = perception.look(obs["pixels"], centre, None, (), np.ones((64, 64), bool))
+        assert every.cells == whole.cells and every.gem == whole.gem and every.keys == whole.keys
+        lit = np.zeros((64, 64), bool)
+        lit[:, :32] = True
+        half = perception.look(obs["pixels"], centre, None, (), lit)
+        assert len(half.cells) < len(whole.cells)
+        for (x, y), kind in half.cells.items():
+            assert kind == _truth(env, x, y), (level, x, y)
+        assert half.gem in (None, env.goal_cell())

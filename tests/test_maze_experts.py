@@ -148,3 +148,46 @@ def test_levels_differing_outside_the_view_give_the_same_actions_until_seen() ->
         acts_a, acts_b = tails
         diverged += acts_a != acts_b
     assert diverged > 0
+
+
+def test_perception_reads_only_the_pixels_a_blindfold_says_it_lit() -> None:
+    """``view_lit`` (a blindfold's mask of lit pixels): all lit reads as the whole frame; half lit, every cell
+    read lies in the lit half (but the agent's own), and each is read right."""
+    env, perception = MazeEnv(), MazePerception(15)
+    for level in range(10):
+        obs, _ = env.reset(options={"level_seed": level})
+        centre = np.array(env.agent_pixel(64)) / 64
+        whole = perception.look(obs["pixels"], centre, None)
+        assert perception.look(obs["pixels"], centre, None, np.ones((64, 64), bool)) == whole
+        lit = np.zeros((64, 64), bool)
+        lit[:, :32] = True
+        half = perception.look(obs["pixels"], centre, None, lit)
+        walls = env.walls()
+        assert 0 < len(half["cells"]) < len(whole["cells"])
+        index = {xy: i for i, xy in enumerate(perception._cell_xy)}
+        for (x, y), kind in half["cells"].items():
+            assert (kind == 2) == bool(walls[y, x])
+            if (x, y) != half["agent"]:  # every pixel it was read from is lit: columns 0-31
+                i = index[(x, y)]
+                assert (perception._cells_pix[i][perception._cells_ok[i]] % 64 < 32).all(), (level, x, y)
+        assert half["cheese"] in (None, env.goal_cell())
+
+
+def test_blindfolded_expert_explores_behind_a_mask_it_is_told_of() -> None:
+    """Behind a view that lights only a 3-cell square around the agent (as ``view_lit``, no radius), the
+    blindfolded expert still solves every level, and explores more than with the whole frame in sight."""
+    env, blind = MazeEnv(), BlindfoldedMazeExpert()
+
+    def square(view: dict) -> dict:
+        r, c = (np.asarray(view["agent_center"]) * 64).astype(int)
+        lit = np.zeros((64, 64), bool)
+        lit[max(0, r - 6):r + 6, max(0, c - 6):c + 6] = True
+        pixels = view["pixels"].copy()
+        pixels[~lit] = 0
+        return {**view, "pixels": pixels, "view_lit": lit}
+
+    everything = LocalViewConfig(radius=10.0).pipeline("maze")
+    masked = [run(env, blind, square, level, seed=level) for level in range(20)]
+    seen = [run(env, blind, everything, level, seed=level) for level in range(20)]
+    assert all(ok for ok, _ in masked)
+    assert np.mean([len(a) for _, a in masked]) > np.mean([len(a) for _, a in seen])

@@ -269,7 +269,8 @@ class BlindfoldedHeistExpert(Expert):
     def act(self, view: dict[str, np.ndarray], env: Any | None = None) -> int:
         radius = view.get("view_radius")
         sight = self.perception.look(view["pixels"], view["agent_center"],
-                                     None if radius is None else float(radius), sorted(self.held))
+                                     None if radius is None else float(radius), sorted(self.held),
+                                     view.get("view_lit"))
         pos = sight.agent
         me = sight.agent_cell
         vel = (0.0, 0.0) if self.prev is None else (pos[0] - self.prev[0], pos[1] - self.prev[1])

@@ -219,10 +219,12 @@ class HeistPerception:
         row, col = float(center_frac[0]) * self.size, float(center_frac[1]) * self.size
         return (col + float(g.x_off)) / float(g.unit), float(g.view_dim) - (row - float(g.y_off)) / float(g.unit)
 
-    def look(self, frame: np.ndarray, center_frac, radius_frac: float | None, held=()) -> Sight:
+    def look(self, frame: np.ndarray, center_frac, radius_frac: float | None, held=(),
+             lit: np.ndarray | None = None) -> Sight:
         """Read every cell and item the visible pixels settle (``radius_frac=None``: the whole frame).
 
         ``held``: the themes of the keys the agent holds (its own memory), whose display slots to ignore.
+        ``lit``: where a blindfold says which pixels it left lit (the view's ``view_lit``), only those are seen.
         """
         w, n_cells = self.w, self.w * self.w
         flat = np.asarray(frame).reshape(-1, 3)
@@ -233,6 +235,8 @@ class HeistPerception:
             # One pixel of margin: the blindfold tests pixel corners, this tests pixel centres.
             r = float(radius_frac) * self.size - 1.0
             visible &= d2 <= r * r
+        if lit is not None:
+            visible &= np.asarray(lit, bool).reshape(-1)
         # The key display: a slot whose visible opaque pixels all show its key is a held key; its pixels (and
         # those of held keys' slots) are not the scene's.
         ring = set()

@@ -174,26 +174,33 @@ class MazePerception:
         y0, y1 = qtblit.fill_span(top, h, self.size)
         return (np.arange(y0, y1)[:, None] * self.size + np.arange(x0, x1)[None, :]).ravel()
 
-    def look(self, frame: np.ndarray, center_frac: np.ndarray, radius_frac: float | None) -> dict:
-        """Classify every fully visible cell: ``{(x, y): WALL | OPEN}`` and the cheese cell if seen."""
+    def look(self, frame: np.ndarray, center_frac: np.ndarray, radius_frac: float | None,
+             lit: np.ndarray | None = None) -> dict:
+        """Classify every fully visible cell: ``{(x, y): WALL | OPEN}`` and the cheese cell if seen. Visible:
+        inside the disc of ``radius_frac`` (None: no disc) and, where a blindfold says which pixels it left lit
+        (``lit``, the view's ``view_lit``: a bool mask of the frame), lit."""
         flat = frame.reshape(-1, 3)
         me = self.agent_cell(center_frac)
         cells = np.arange(self.w * self.w)
+        centre = np.array([center_frac[0] * self.size, center_frac[1] * self.size])
+        radius = np.inf
         if radius_frac is not None:
             # Only cells near the disc can be inside it; test those pixels against the disc.
-            centre = np.array([center_frac[0] * self.size, center_frac[1] * self.size])
             radius = radius_frac * self.size - 1.0  # one pixel of margin: the mask tests pixel centres
             near = np.linalg.norm(self._cell_centre - centre, axis=1) <= radius + float(self.geom.unit)
             cells = cells[near]
         pix, ok = self._cells_pix[cells], self._cells_ok[cells]
         cpix, cok = self._cheese_pix[cells], self._cheese_ok[cells]
-        if radius_frac is None:
+        if radius_frac is None and lit is None:
             usable = ok.any(axis=1)
             cheese_seen = cok.any(axis=1)
         else:
             mine = np.zeros(self.size * self.size, bool)
             mine[self.agent_pixels(me)] = True  # its own sprite hides its cell, which it stands in anyway
-            inside = (np.square(self._pix_rc - centre).sum(axis=1) <= radius * radius) | mine
+            inside = np.square(self._pix_rc - centre).sum(axis=1) <= radius * radius
+            if lit is not None:
+                inside &= np.asarray(lit, bool).reshape(-1)
+            inside |= mine
             usable = (inside[pix] | ~ok).all(axis=1) & ok.any(axis=1)
             cheese_seen = (inside[cpix] | ~cok).all(axis=1) & cok.any(axis=1)
         wall = ((flat[pix] == self._wall_ref_cells[cells]).all(axis=2) | ~ok).all(axis=1)
@@ -253,7 +260,8 @@ class BlindfoldedMazeExpert(Expert):
 
     def act(self, view: dict[str, np.ndarray], env: Any | None = None) -> int:
         radius = view.get("view_radius")
-        seen = self.perception.look(view["pixels"], view["agent_center"], None if radius is None else float(radius))
+        seen = self.perception.look(view["pixels"], view["agent_center"], None if radius is None else float(radius),
+                                    view.get("view_lit"))
         me = seen["agent"]
         if self.last is not None and self.last[0] == me:  # the move was blocked: that cell is a wall
             dx, dy = MOVES[self.last[1]]
