@@ -27,7 +27,7 @@ from typing import Any
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-# Expert frames per demonstration, measured by the experiments (README: maze-quick; heist and peg: expert tables).
+# Expert frames per demonstration, measured by the experiments (docs/measurements.md: maze-quick; heist and peg: expert tables).
 FRAMES_PER_DEMO = {("maze", "informed"): 14.0, ("maze", "blindfolded"): 43.1,
                    ("heist", "informed"): 60.0, ("heist", "blindfolded"): 180.0,
                    ("peg", "informed"): 60.0, ("peg", "blindfolded"): 120.0}

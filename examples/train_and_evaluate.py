@@ -7,7 +7,7 @@ the training levels and on unseen levels.
 `lerobot.scripts.lerobot_train.train` is what `lerobot-train` runs; here it gets a `TrainPipelineConfig` built in
 Python instead of flags. The evaluation plays LeRobot's rollout on the `blindfold_maze` env's two suites (the
 code path `lerobot-eval --env.type=blindfold_maze` takes) and prints each suite's mean return (10 = solved).
-A few hundred steps teach an action prior, not a maze: see the README for what competence costs.
+A few hundred steps teach an action prior, not a maze: see docs/measurements.md for what competence costs.
 """
 
 from __future__ import annotations
