@@ -46,6 +46,7 @@ CLIS: dict[str, dict] = {
     "lerobot-blindfold-demo": {"help": "--help"},
     "lerobot-blindfold-calibrate": {"help": "--help", "subcommand": True},
     "lerobot-blindfold-fetch-assets": {"help": None},  # takes no arguments (it would fetch, not print help)
+    "lerobot-blindfold-results": {"help": "--help", "subcommand": True},
     "lerobot-record": {"help": "--help", "choices": TYPE_CHOICE, "path_fields": {"policy"}},
     "lerobot-train": {"help": "--help", "choices": TYPE_CHOICE, "path_fields": {"policy", "reward_model"}},
     "lerobot-eval": {"help": "--help", "choices": TYPE_CHOICE, "path_fields": {"policy"}},
