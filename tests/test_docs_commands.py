@@ -295,11 +295,7 @@ def test_extraction():
 
 # Config types whose --help raises, so that a command choosing them cannot have its flags checked: each entry an
 # expected failure (strict: once the help works, the entry must go).
-KNOWN_BROKEN_HELP = {
-    "blindfold_sim_maze": "the `levels` docstring of lerobot_blindfold/robots/config_sim.py has a bare '%' "
-                          "('k % (hi - lo)'), which argparse's help formatting rejects: "
-                          "`lerobot-record --robot.type=blindfold_sim_maze --help` raises ValueError",
-}
+KNOWN_BROKEN_HELP: dict[str, str] = {}  # a CLI whose --help is broken upstream: its value -> why (xfail)
 
 
 def _check(cmd: Command, helps: dict) -> list[str]:

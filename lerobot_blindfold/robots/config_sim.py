@@ -15,7 +15,7 @@ from lerobot_blindfold.procgen.maze import MazeCore
 @dataclass(kw_only=True)
 class _SimGameConfig(RobotConfig):
     levels: str = "0:200"
-    """Level seeds to play, 'lo:hi' (hi exclusive): episode k plays level lo + k % (hi - lo)."""
+    """Level seeds to play, 'lo:hi' (hi exclusive): episode k plays level lo + (k mod (hi - lo))."""
     distribution_mode: str = "easy"
     """Procgen difficulty: "easy" (the paper's) or "hard"."""
     use_backgrounds: bool = True
