@@ -110,7 +110,7 @@ def test_a_free_local_worker_takes_the_costliest_ready_job(tmp_path) -> None:
 
     jobs = [Job(("record",), work, ("record",)), Job(("baseline",), work, ("baseline",))]
     jobs += [Job((n,), work, (n,), after=(("record",),), cost=steps) for n in ("short-0", "short-1", "long-0", "mid-0")]
-    bar = SimpleNamespace(update=lambda: None, set_postfix_str=lambda *a, **k: None)
-    results = run_local(SimpleNamespace(parallel=1), tmp_path, jobs, bar)
+    progress = SimpleNamespace(finished=lambda key: None, running=lambda out: {})
+    results = run_local(SimpleNamespace(parallel=1), tmp_path, jobs, progress)
     assert started == ["record", "long-0", "mid-0", "short-0", "short-1", "baseline"]  # ties: the listed order
     assert set(results) == {j.key for j in jobs}

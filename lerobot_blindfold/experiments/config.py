@@ -117,6 +117,9 @@ class ExperimentConfig:
     """"local" (a thread per worker on this machine) or "ray" (Ray tasks, on this machine or a cluster)."""
     ray: RayConfig = field(default_factory=RayConfig)
     """--launcher=ray settings (address, resources per job, retries)."""
+    forecast: bool = True
+    """Before the first job, measure this machine for a few seconds and print how long the experiment should
+    take (``forecast.py``); the progress bar then shows the time remaining. false: neither (a job-count bar)."""
 
     def __post_init__(self) -> None:
         # The env config checked its own fields when draccus built it; here only that it is a game.

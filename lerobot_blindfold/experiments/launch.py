@@ -231,6 +231,22 @@ def _describe(running: dict[str, tuple[int, int]]) -> str:
     return ", ".join(f"{name} {step}/{total}" for name, (step, total) in running.items())
 
 
+class JobProgress:
+    """The experiment's progress bar: a tick per finished job, the running trainings' steps beside it.
+    (``forecast.JobCosts`` ticks in forecast seconds instead, so the bar's remaining time means something.)"""
+
+    def __init__(self, bar: Any) -> None:
+        self.bar = bar
+
+    def finished(self, key: tuple) -> None:
+        self.bar.update()
+
+    def running(self, out: Path) -> dict[str, tuple[int, int]]:
+        steps = training_steps(out)
+        self.bar.set_postfix_str(_describe(steps), refresh=True)
+        return steps
+
+
 # -- the jobs ------------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Job:
@@ -249,7 +265,7 @@ class Job:
         return self.cost(cfg, *self.args, *(results[k] for k in self.after)) if self.cost else 0.0
 
 
-def run_local(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
+def run_local(cfg: LaunchSettings, out: Path, jobs: list[Job], progress: JobProgress) -> dict[tuple, Any]:
     """Run ``jobs`` in dependency order on ``cfg.parallel`` threads, each driving single-threaded children. A
     free worker takes the costliest ready job (longest first: with --epochs a blindfolded run has ~3x the steps of
     an informed one, and started last it would run alone while the other workers idle). A KeyboardInterrupt (the
@@ -268,9 +284,10 @@ def run_local(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict
                 running[pool.submit(_interruptible, job.fn, cfg, *job.args, *(results[k] for k in job.after))] = job
             done, _ = wait(running, timeout=POLL_S, return_when=FIRST_COMPLETED)
             for fut in done:
-                results[running.pop(fut).key] = fut.result()
-                bar.update()
-            bar.set_postfix_str(_describe(training_steps(out)), refresh=True)
+                key = running.pop(fut).key
+                results[key] = fut.result()
+                progress.finished(key)
+            progress.running(out)
     except KeyboardInterrupt:
         stop_jobs(list(running))
         pool.shutdown(wait=False, cancel_futures=True)
@@ -298,7 +315,7 @@ def stop_jobs(running: list[Future], grace_s: float = STOP_GRACE_S) -> None:
     wait(running, timeout=grace_s)
 
 
-def run_ray(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
+def run_ray(cfg: LaunchSettings, out: Path, jobs: list[Job], progress: JobProgress) -> dict[tuple, Any]:
     """Run ``jobs`` as Ray tasks: a job's inputs are the object refs of the jobs it comes after, so Ray starts it
     when they are done; resources per `cfg.ray`; Ray re-runs a job whose worker died (it resumes from disk)."""
     try:
@@ -330,13 +347,13 @@ def run_ray(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict[t
             done, pending = ray.wait(pending, num_returns=1, timeout=POLL_S)
             for ref in done:
                 results[keys[ref]] = ray.get(ref)
-                bar.update()
-            bar.set_postfix_str(_describe(training_steps(out)), refresh=True)
+                progress.finished(keys[ref])
+            progress.running(out)
         return results
     finally:
         if started_here:
             ray.shutdown()
 
 
-def run_jobs(cfg: LaunchSettings, out: Path, jobs: list[Job], bar: Any) -> dict[tuple, Any]:
-    return (run_ray if cfg.launcher == "ray" else run_local)(cfg, out, jobs, bar)
+def run_jobs(cfg: LaunchSettings, out: Path, jobs: list[Job], progress: JobProgress) -> dict[tuple, Any]:
+    return (run_ray if cfg.launcher == "ray" else run_local)(cfg, out, jobs, progress)

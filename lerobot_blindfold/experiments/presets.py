@@ -105,6 +105,7 @@ PRESETS: dict[str, list[str]] = {
         "--episodes_per_level=2", "--seeds=[0,1]", "--steps=30", "--eval_points=2", "--batch_size=4",
         "--policy.history=4", "--policy.hidden_dim=16", "--policy.impala_channels=[4,8,8]",
         "--policy.optimizer_lr=1e-3", "--eval_episodes=6", "--eval_batch_size=6",
+        "--forecast=false",  # a pipeline check of a minute or two: a forecast would be a share of it
     ],
     # The paper's protocol (200 levels, 20 demonstrations per level, 10 seeds, its hyperparameters, 40 epochs as
     # its Table 8): a GPU job.
@@ -156,6 +157,7 @@ PRESETS: dict[str, list[str]] = {
         "--arms=[informed,blindfolded]", "--episodes_per_level=2", "--seeds=[0]",
         "--steps=6", "--eval_points=1", "--batch_size=2", "--policy.history=4", "--policy.hidden_dim=16",
         "--policy.optimizer_lr=1e-3", "--eval_episodes=2", "--eval_batch_size=2",
+        "--forecast=false",  # a pipeline check, as maze-tiny
     ],
     # Beyond the paper: blindfold strength from none (a disc wider than the frame) to very small, with
     # maze-quick's settings per arm (about 45 minutes on 2 CPU cores).

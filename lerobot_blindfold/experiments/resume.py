@@ -18,7 +18,7 @@ DRIVER_LOCK = ".driver.lock"  # the running driver's lock file, at the top of it
 # Settings a rerun on the same output folder may change: they add stages or change how jobs run, never what a
 # cached stage holds (steps/epochs may grow: runs continue). Every other field must match the folder's config.json.
 RESUMABLE_FIELDS = {"preset", "output_dir", "parallel", "launcher", "ray", "train_launcher", "processes_per_run",
-                    "seeds", "arms", "baselines", "steps", "epochs", "stop_patience"}
+                    "seeds", "arms", "baselines", "steps", "epochs", "stop_patience", "forecast"}
 
 
 def check_output_dir(out: Path) -> None:

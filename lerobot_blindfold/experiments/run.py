@@ -39,9 +39,11 @@ from lerobot_blindfold.experiments.config import (
     parse_arm,
     samples_per_epoch,
 )
+from lerobot_blindfold.experiments.forecast import JobCosts, forecast
 from lerobot_blindfold.experiments.launch import (
     Interrupted,
     Job,
+    JobProgress,
     exit_past_lingering_threads,
     run_child,
     run_jobs,
@@ -81,18 +83,23 @@ class Experiment:
         """What the arm's expert is shown: its blindfold, or by default nothing (informed) or the game's own."""
         return arm.blindfold_for(self.cfg.facts)
 
-    def record(self, arm: ArmConfig, episodes_per_level: int) -> Path:
-        root = self.dataset_dir(arm)
-        blindfold = self.blindfold(arm)
-        expert = self.cfg.expert_for(arm)
-        cfg = RecordConfig(
-            env=self.cfg.env, expert=expert, blindfold=blindfold,
+    def record_config(self, arm: ArmConfig, episodes_per_level: int, root: Path | None = None) -> RecordConfig:
+        """How an arm records: its expert behind its blindfold, into ``root`` (default: the arm's dataset)."""
+        root = root or self.dataset_dir(arm)
+        return RecordConfig(
+            env=self.cfg.env, expert=self.cfg.expert_for(arm), blindfold=self.blindfold(arm),
             dataset=RecordDatasetConfig(repo_id=f"local/{root.name}", root=str(root),
                                         episodes_per_level=episodes_per_level, video=self.cfg.video),
             keep_failed=self.cfg.keep_failed, resume=root.exists(), seed=0,
         )
-        Recorder(cfg).run()  # a finished dataset resumes to "nothing left to do"
-        return root
+
+    def record(self, arm: ArmConfig, episodes_per_level: int) -> Path:
+        Recorder(self.record_config(arm, episodes_per_level)).run()  # a finished one: "nothing left to do"
+        return self.dataset_dir(arm)
+
+    def planned_episodes(self, arm: ArmConfig) -> int:
+        """Demonstrations an arm records (informed-ext's follow from the others' lengths: see ``forecast``)."""
+        return len(Recorder(self.record_config(arm, self.cfg.episodes_per_level)).plan)
 
     def _extended_episodes(self, blindfolded: Path, informed: Path) -> int:
         """Demonstrations per level for informed-ext: enough to reach the blindfolded arm's total steps."""
@@ -282,10 +289,29 @@ class Experiment:
         note = pipeline_check_note(cfg.preset)
         if note:  # said before the work starts, and again below the table
             log.warning(f"note: {note}")
-        t0 = time.perf_counter()
+        desc = f"record, train, evaluate ({cfg.launcher})"
+        fc = None
+        if cfg.forecast:  # said before the first job; the bar then counts forecast seconds
+            t0 = time.perf_counter()
+            try:
+                fc = forecast(self, jobs)
+            except Exception as err:  # noqa: BLE001 (a forecast must never stop the work: say so, go on)
+                log.warning(f"no forecast ({type(err).__name__}: {err}); the progress bar counts jobs")
+            else:
+                print(fc.line(), flush=True)
+            self.timings["forecast_s"] = time.perf_counter() - t0
+        if fc is not None:
+            names = {f"{self.dataset_dir(a).name}/seed{seed}": ("run", a.name, seed)
+                     for a in cfg.arm_specs for seed in cfg.seeds}
+            bar = tqdm(total=max(1.0, sum(fc.costs.values())), desc=desc, smoothing=0,  # pace over the whole run
+                       bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed} elapsed, {remaining} left{postfix}")
+            make_progress = lambda b: JobCosts(b, fc, names)  # noqa: E731
+        else:
+            bar, make_progress = tqdm(total=len(jobs), desc=desc, unit="job"), JobProgress
         # Single-threaded workers side by side: on a few cores this beats one multi-threaded run at a time.
-        with tqdm(total=len(jobs), desc=f"record, train, evaluate ({cfg.launcher})", unit="job") as bar:
-            results = run_jobs(cfg, self.out, jobs, bar)
+        t0 = time.perf_counter()
+        with bar:
+            results = run_jobs(cfg, self.out, jobs, make_progress(bar))
         self.timings["jobs_s"] = time.perf_counter() - t0
         roots = {a.name: results[("record", a.name)] for a in cfg.arm_specs}
         evals: dict[str, dict[int, dict[int, Any]]] = {}
