@@ -194,7 +194,9 @@ def test_a_folder_written_before_the_env_was_nested_resumes(tmp_path) -> None:
     (tmp_path / "config.json").write_text(json.dumps(legacy))
     cfg = parse_args(["--preset=maze-tiny"])
     check_resume(tmp_path, encode_config(cfg))  # nothing refused
-    assert env_from_config(legacy) == cfg.env and upgrade_config(legacy) == json.loads(json.dumps(encode_config(cfg)))
+    now = json.loads(json.dumps(encode_config(cfg)))
+    now.pop("forecast")  # a launch setting (resumable), which a config written before it cannot hold
+    assert env_from_config(legacy) == cfg.env and upgrade_config(legacy) == now
     with pytest.raises(ValueError, match=r"--env.train_levels='0:6' here but '0:12' in its config.json"):
         check_resume(tmp_path, encode_config(parse_args(["--preset=maze-tiny", "--env.train_levels=0:6"])))
 
@@ -482,14 +484,14 @@ def test_a_users_steps_beat_a_presets_epochs() -> None:
 def test_short_form_arms_and_their_explicit_configs_give_the_same_results(tiny_experiment, tmp_path) -> None:
     """An arm's short form is only sugar: the tiny experiment with its arms written as explicit ArmConfigs (the
     game's blindfold named in full) records, trains and scores exactly as with `--arms=[informed,blindfolded]`.
-    Only the config as written, the folder and the timings differ."""
+    Only the config as written, the folder, the timings and the run's provenance (its wall, its command) differ."""
     out, short = tiny_experiment
     explicit = run_experiment([*TINY, f"--output_dir={tmp_path / 'exp'}",
                                "--arms=[{name: informed, expert: informed, blindfold: {type: none}},"
                                "{name: blindfolded, expert: blindfolded, blindfold: {type: local_view}}]"])
 
     def comparable(results: dict, folder) -> str:
-        kept = {k: v for k, v in results.items() if k not in ("config", "timings_s", "output_dir")}
+        kept = {k: v for k, v in results.items() if k not in ("config", "timings_s", "output_dir", "provenance")}
         return json.dumps(kept, sort_keys=True).replace(str(folder), "<out>")
 
     assert comparable(explicit, tmp_path / "exp") == comparable(short, out)

@@ -26,7 +26,8 @@ from pathlib import Path
 PACKAGE = "lerobot_blindfold"
 LAYERS: list[tuple[str, tuple[str, ...]]] = [  # lowest first
     ("simulators", ("procgen", "peg")),
-    ("shared", ("__init__", "registration", "levels", "ui", "lerobot_patches", "cli", "folders", "interrupts")),
+    ("shared", ("__init__", "registration", "levels", "ui", "lerobot_patches", "cli", "folders", "interrupts",
+                "pictures")),
     ("LeRobot glue", ("blindfolds", "envs", "policies")),
     ("experts", ("experts",)),
     ("recording", ("record",)),
