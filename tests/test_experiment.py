@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import draccus
 import numpy as np
 import pytest
 from PIL import Image
@@ -196,6 +197,7 @@ def test_a_folder_written_before_the_env_was_nested_resumes(tmp_path) -> None:
     check_resume(tmp_path, encode_config(cfg))  # nothing refused
     now = json.loads(json.dumps(encode_config(cfg)))
     now.pop("forecast")  # a launch setting (resumable), which a config written before it cannot hold
+    assert now["policy"].pop("lr_cosine_steps") is None  # a policy field added since, unset: compares as missing
     assert env_from_config(legacy) == cfg.env and upgrade_config(legacy) == now
     with pytest.raises(ValueError, match=r"--env.train_levels='0:6' here but '0:12' in its config.json"):
         check_resume(tmp_path, encode_config(parse_args(["--preset=maze-tiny", "--env.train_levels=0:6"])))
@@ -481,23 +483,67 @@ def test_a_users_steps_beat_a_presets_epochs() -> None:
 
 
 @pytest.mark.slow
-def test_short_form_arms_and_their_explicit_configs_give_the_same_results(tiny_experiment, tmp_path) -> None:
-    """An arm's short form is only sugar: the tiny experiment with its arms written as explicit ArmConfigs (the
-    game's blindfold named in full) records, trains and scores exactly as with `--arms=[informed,blindfolded]`.
-    Only the config as written, the folder, the timings and the run's provenance (its wall, its command) differ."""
-    out, short = tiny_experiment
-    explicit = run_experiment([*TINY, f"--output_dir={tmp_path / 'exp'}",
-                               "--arms=[{name: informed, expert: informed, blindfold: {type: none}},"
-                               "{name: blindfolded, expert: blindfolded, blindfold: {type: local_view}}]"])
+def test_short_form_arms_and_their_explicit_configs_give_the_same_results(tiny_experiment, tmp_path, monkeypatch) -> None:
+    """An arm's short form is only sugar: with its arms written as explicit ArmConfigs (the game's blindfold named
+    in full) the tiny experiment records with the same recorder settings (expert, blindfold, episodes, seed) and
+    trains with the same lerobot-train command as with `--arms=[informed,blindfolded]`; only the folder differs.
+    Both stages are deterministic given those (the recorder's and the tiny experiment's own tests), so this is
+    the same results without running the pipeline twice; the short forms stay strings in the folder's config."""
+    from lerobot_blindfold.experiments import run as run_module
 
-    def comparable(results: dict, folder) -> str:
-        kept = {k: v for k, v in results.items() if k not in ("config", "timings_s", "output_dir", "provenance")}
-        return json.dumps(kept, sort_keys=True).replace(str(folder), "<out>")
+    out, short_results = tiny_experiment
+    explicit_arms = ("--arms=[{name: informed, expert: informed, blindfold: {type: none}},"
+                     "{name: blindfolded, expert: blindfolded, blindfold: {type: local_view}}]")
+    commands: list[list[str]] = []
+    monkeypatch.setattr(run_module, "run_child", lambda cmd, fh, env: commands.append(cmd) or 0)
+    seen = {}
+    for label, extra in (("short", []), ("explicit", [explicit_arms])):
+        folder = tmp_path / label
+        cfg = parse_args([*TINY, *extra, f"--output_dir={folder}"])
+        exp = run_module.Experiment(cfg)
+        arms = {a.name: a for a in cfg.arm_specs}
+        records, trains = {}, {}
+        for name, arm in arms.items():
+            rec = draccus.encode(exp.record_config(arm, cfg.episodes_per_level))
+            records[name] = json.dumps(rec, sort_keys=True).replace(str(folder), "<out>")
+            exp.train(arm, 0, out / "data" / name)  # on the tiny experiment's own recording
+            trains[name] = [f.replace(str(folder), "<out>") for f in commands.pop()]
+        seen[label] = (records, trains)
+        if label == "explicit":
+            assert encode_config(cfg)["arms"][1] == {"name": "blindfolded", "expert": "blindfolded",
+                                                     "extended": False, "player": None,
+                                                     "blindfold": {"type": "local_view", "radius": None}}
+    assert seen["explicit"] == seen["short"]
+    assert set(seen["short"][0]) == {"informed", "blindfolded"}
+    assert short_results["config"]["arms"] == ["informed", "blindfolded"]  # short forms stay strings: old folders resume
+    assert json.loads((out / "data" / "blindfolded" / "meta" / "blindfold.json").read_text())["blindfold"]["type"] \
+        == "local_view"
 
-    assert comparable(explicit, tmp_path / "exp") == comparable(short, out)
-    assert explicit["config"]["arms"][1] == {"name": "blindfolded", "expert": "blindfolded", "extended": False,
-                                             "blindfold": {"type": "local_view", "radius": None}, "player": None}
-    assert short["config"]["arms"] == ["informed", "blindfolded"]  # short forms stay strings: old folders resume
-    for arm in ("informed", "blindfolded"):  # the datasets record the same blindfold and the same frames
-        meta = [json.loads((root / "data" / arm / "meta" / "blindfold.json").read_text()) for root in (out, tmp_path / "exp")]
-        assert meta[0]["blindfold"] == meta[1]["blindfold"] and meta[0]["episodes"] == meta[1]["episodes"]
+
+def test_cosine_schedule_anneals_each_run_over_its_own_steps_and_pins_them(tmp_path, monkeypatch) -> None:
+    """--lr_schedule=cosine: each run's lerobot-train gets the anneal's length as its own step count (the arms'
+    differ), and a resume that would train longer than the anneal is refused; a constant lr may go on."""
+    from lerobot_blindfold.experiments import run as run_module
+
+    cfg = parse_args(["--preset=maze-tiny", "--lr_schedule=cosine", f"--output_dir={tmp_path / 'exp'}"])
+    exp = run_module.Experiment(cfg)
+    commands: list[list[str]] = []
+    monkeypatch.setattr(run_module, "run_child", lambda cmd, fh, env: commands.append(cmd) or 0)
+    monkeypatch.setattr(exp, "steps", lambda dataset: {"short": 10, "long": 30}[dataset.name])
+    for name in ("short", "long"):
+        exp.train(run_module._arm(cfg, "informed"), 0, tmp_path / name)
+    assert [[f for f in c if f.startswith("--policy.lr_cosine_steps=")] for c in commands] == \
+        [["--policy.lr_cosine_steps=10"], ["--policy.lr_cosine_steps=30"]]
+    assert not any(f.startswith("--policy.lr_cosine_steps=") for f in run_module.policy_flags(
+        parse_args(["--preset=maze-tiny"]).policy))  # a constant lr sets nothing
+
+    (tmp_path / "config.json").write_text(json.dumps(encode_config(cfg)))
+    check_resume(tmp_path, encode_config(cfg))  # the same settings resume
+    with pytest.raises(ValueError, match=r"--steps=60 here but 30 .* cosine lr schedule ends at their last step"):
+        check_resume(tmp_path, encode_config(parse_args(["--preset=maze-tiny", "--lr_schedule=cosine",
+                                                         "--steps=60"])))
+    constant = parse_args(["--preset=maze-tiny"])
+    (tmp_path / "config.json").write_text(json.dumps(encode_config(constant)))
+    check_resume(tmp_path, encode_config(parse_args(["--preset=maze-tiny", "--steps=60"])))  # runs continue
+    with pytest.raises(SystemExit, match=r"lr_schedule='linear' is not valid; choose one of \['constant', 'cosine'\]"):
+        parse_args(["--preset=maze-tiny", "--lr_schedule=linear"])

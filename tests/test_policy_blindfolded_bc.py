@@ -117,6 +117,24 @@ def test_optimizer_and_step_decay_presets() -> None:
         StepDecaySchedulerConfig(milestones=[1], factor=1.5)
 
 
+def test_cosine_anneal_reaches_zero_at_its_own_length_whatever_lerobot_train_steps() -> None:
+    """The anneal's length is the policy's field, not lerobot-train's --steps: a run trained piecewise (each
+    checkpoint interval a lerobot-train call) follows one cosine over all of its steps."""
+    cfg = make_config(optimizer_lr=1e-3, lr_cosine_steps=4)
+    opt = cfg.get_optimizer_preset().build(BlindfoldedBCPolicy(cfg).get_optim_params())
+    sched = cfg.get_scheduler_preset().build(opt, num_training_steps=2)  # one interval of two
+    lrs = []
+    for _ in range(6):
+        lrs.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    assert lrs == pytest.approx([1e-3, 1e-3 * (1 + 0.5**0.5) / 2, 5e-4, 1e-3 * (1 - 0.5**0.5) / 2, 0, 0], abs=1e-12)
+    both = make_config(optimizer_lr=1e-3, lr_cosine_steps=4, lr_decay_steps=[2]).get_scheduler_preset()
+    assert both.build(opt, 4).lr_lambdas[0](2) == pytest.approx(0.5 * 0.5)  # the decay and the anneal multiply
+    with pytest.raises(ValueError, match="lr_cosine_steps=0 must be a positive step count"):
+        make_config(lr_cosine_steps=0)
+
+
 # -- recurrence ---------------------------------------------------------------------------------------------------
 def test_padded_steps_neither_read_nor_update_the_state() -> None:
     torch.manual_seed(0)

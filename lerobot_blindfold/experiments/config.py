@@ -92,6 +92,9 @@ class ExperimentConfig:
     """"compact" (LeRobot's episodes, without policy compute on finished envs) or "lerobot" (its eval_policy_all)."""
     batch_size: int = 16
     """Training windows per batch."""
+    lr_schedule: str = "constant"
+    """"constant": `--policy.optimizer_lr` throughout (or its `--policy.lr_decay_steps`); "cosine": annealed by a
+    cosine to zero over each run's own steps (the arms' step counts differ; `--policy.lr_cosine_steps`)."""
     policy: BlindfoldedBCConfig = field(default_factory=lambda: BlindfoldedBCConfig(device="cpu", push_to_hub=False))
     """The policy every arm trains: any field of ``blindfolded_bc`` as ``--policy.<field>=...`` (e.g.
     ``--policy.history=8 --policy.hidden_dim=128 --policy.optimizer_lr=1e-3``); lerobot-train gets each field set
@@ -160,6 +163,11 @@ class ExperimentConfig:
                 raise ValueError(f"baseline {name!r} does not fit {facts.name}; choose from {list(facts.baselines)}")
         if self.eval_loop not in EVAL_LOOPS:
             raise ValueError(f"eval_loop={self.eval_loop!r} is not valid; choose one of {list(EVAL_LOOPS)}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule={self.lr_schedule!r} is not valid; choose one of {list(LR_SCHEDULES)}")
+        if self.lr_schedule == "cosine" and self.policy.lr_cosine_steps is not None:
+            raise ValueError(f"--policy.lr_cosine_steps={self.policy.lr_cosine_steps} and --lr_schedule=cosine both "
+                             "set the anneal; give one (--lr_schedule=cosine anneals over each run's steps)")
         if self.parallel < 1:
             raise ValueError(f"parallel={self.parallel} must be >= 1")
         if self.train_launcher not in TRAIN_LAUNCHERS:
@@ -219,6 +227,8 @@ def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
         arms = [a if not isinstance(a, Mapping) or "player" in a else {**a, "player": None}
                 for a in config.get("arms", [])]
         config = {**config, "expert_player": "optimal", **({"arms": arms} if "arms" in config else {})}
+    if "lr_schedule" not in config:  # written before the cosine schedule: a constant lr
+        config = {**config, "lr_schedule": "constant"}
     if "game" not in config:
         return dict(config)
     cls = env_class(config["game"])
@@ -265,4 +275,5 @@ def samples_per_epoch(dataset: Path, policy: BlindfoldedBCConfig) -> int:
 
 BASELINES = ("random", "random-moves")
 EVAL_LOOPS = ("compact", "lerobot")
+LR_SCHEDULES = ("constant", "cosine")
 TRAIN_LAUNCHERS = ("lerobot", "accelerate")

@@ -171,25 +171,30 @@ def _eval_pace(exp: Any, policy: Any, env_cfg: Any) -> tuple[float, float, float
                 policy.select_action(obs)
 
         policy_frame_s = _median_time(act) / b
-        env_frame_s, frames = _random_episode_frames(env, c.eval_seed)
+        env_frame_s, frames = _random_episode_frames(env, env_cfg, c.eval_seed)
     finally:
         close_envs(envs)
     return policy_frame_s + env_frame_s, env_frame_s, frames
 
 
-def _random_episode_frames(env: Any, seed: int) -> tuple[float, float]:
-    """(seconds per env step, mean env steps per episode) of random moves on ``env``'s batch, for at most
-    ``ROLLOUT_CAP_S``; an episode still running then counts as reaching the env's step limit."""
+def _random_episode_frames(env: Any, env_cfg: Any, seed: int) -> tuple[float, float]:
+    """(seconds per env step, mean env steps per episode) of the random-moves baseline's own draws (random ones
+    where the game has no expert moves) on ``env``'s batch, for at most ``ROLLOUT_CAP_S``; an episode still
+    running then counts as reaching the env's step limit."""
+    import torch
+
+    from lerobot_blindfold.experiments.evaluate import RandomPolicy
+
     b = env.num_envs
     limit = int(env.call("_max_episode_steps")[0])
-    rng = np.random.default_rng(seed)
+    kind = "random-moves" if "random-moves" in env_cfg.facts.baselines else "random"
+    mover = RandomPolicy(kind, env_cfg, env.single_action_space, seed)
     env.reset(seed=list(range(seed, seed + b)))
     ended_at = np.full(b, -1)
     t0, steps = time.perf_counter(), 0
     while steps < limit and (ended_at < 0).any() and time.perf_counter() - t0 < ROLLOUT_CAP_S:
-        actions = np.stack([env.single_action_space.sample() for _ in range(b)]) if not hasattr(
-            env.single_action_space, "n") else rng.integers(0, env.single_action_space.n, b)
-        _, _, terminated, truncated, _ = env.step(actions)
+        actions = mover.select_action({"batch": torch.zeros(b)}).numpy()
+        _, _, terminated, truncated, _ = env.step(actions.reshape(b, *env.single_action_space.shape))
         steps += 1
         done = (np.asarray(terminated) | np.asarray(truncated)) & (ended_at < 0)
         ended_at[done] = steps

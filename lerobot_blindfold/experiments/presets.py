@@ -39,12 +39,12 @@ MAZE_100 = ["--env.type=blindfold_maze", "--env.train_levels=0:100", "--env.unse
 # The network and learning rate of the 2-CPU-core procgen presets: a small IMPALA on frames average-pooled to
 # 32 px (3x faster steps; maze's walls, mouse and cheese and heist's keys and locks stay visible), LayerNorm
 # before a GRU of 256 (without it the blindfolded clone's loss sat at its action prior, ln 4, for 2200 steps;
-# with it the prior is left by ~600), 8-step windows (as fast as episode chunks and not worse: README).
+# with it the prior is left by ~600), 8-step windows (as fast as episode chunks and not worse: docs/measurements.md).
 CPU_POLICY = ["--policy.history=8", "--policy.hidden_dim=256", "--policy.impala_channels=[8,16,16]",
               "--policy.optimizer_lr=1e-3", "--policy.feature_norm=true", "--policy.image_downsample=2",
               "--policy.train_memory=window"]
 # The earlier CPU network (GRU of 128 on full 64 px frames, no LayerNorm): peg-cpu and sweep-radius were measured
-# with it (README) and keep it.
+# with it (docs/measurements.md) and keep it.
 SMALL_POLICY = ["--policy.history=8", "--policy.hidden_dim=128", "--policy.impala_channels=[8,16,16]",
                 "--policy.optimizer_lr=1e-3"]
 
@@ -72,7 +72,7 @@ PRESETS: dict[str, list[str]] = {
     ],
     # maze-quick's data and network with 5 seeds, 6 epochs per arm and 5 checkpoints; a run stops once its
     # training-level score is 10/10 or has not improved for 2 checkpoints. Measured: 21 minutes on 2 cores, both
-    # clones competent (informed 9.63, blindfolded 9.40 on training levels; README).
+    # clones competent (informed 9.63, blindfolded 9.40 on training levels; docs/measurements.md).
     "maze-cpu": [
         *MAZE_100, "--arms=[informed,blindfolded]",
         "--episodes_per_level=4", "--seeds=[0,1,2,3,4]", "--epochs=6", "--eval_points=5", "--stop_patience=2",
@@ -81,7 +81,7 @@ PRESETS: dict[str, list[str]] = {
     # Heist on 2 CPU cores: 3 demonstrations on each of 100 levels (informed ~32 steps each, blindfolded ~70),
     # 8 epochs per arm, 5 seeds. At 4 epochs the blindfolded clone was not competent (5.9 on 3 seeds; the figure
     # is 6); a probe of 8 epochs on its training levels only (seeds 0, 1: 4.2 / 4.8 at 4 epochs, 5.5 / 6.8 at 6,
-    # 6.7 / 7.0 at 8; README) set 8.
+    # 6.7 / 7.0 at 8; docs/measurements.md) set 8.
     "heist-cpu": [
         "--env.type=blindfold_heist", "--env.train_levels=0:100", "--env.unseen_levels=1000:max",
         "--arms=[informed,blindfolded]",
@@ -141,7 +141,7 @@ PRESETS: dict[str, list[str]] = {
     # short episodes (150 steps: the experts need 20-90), 64 px cameras pooled to 32 px into an IMPALA trained end
     # to end (no ImageNet trunk offline; a frozen random ResNet-10 never inserted the star), the mixture head (the
     # yaw command is bimodal), lr halved at 3k and 4.5k steps (constant lr left checkpoints swinging 6% -> 59% ->
-    # 6% on the training shapes), 16 attempts per shape and checkpoint. Chosen on training-shape probes (README).
+    # 6% on the training shapes), 16 attempts per shape and checkpoint. Chosen on training-shape probes (docs/measurements.md).
     "peg-cpu": [
         "--env.type=blindfold_peg", *_peg_split(2), "--env.image_size=64", "--env.max_steps=150",
         "--arms=[informed,blindfolded]",

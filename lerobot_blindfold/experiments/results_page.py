@@ -175,13 +175,10 @@ def render_block(name: str, summary: dict[str, Any]) -> str:
     train, unseen, unit = r.train_suite, r.unseen_suite, r.score.unit
     lines = [f"| arm | {train.replace('_', ' ')} | {unseen.replace('_', ' ')} | unseen vs informed | "
              f"unseen vs best baseline ({r.best_baseline}) |", "| --- | ---: | ---: | --- | --- |"]
-
-    def diff(c: Any) -> str:
-        return _diff(c, unit)
-
     for arm, a in r.arms.items():
-        vs_inf = next((diff(c) for k, c in r.unseen_comparisons.items() if k == f"{arm} - informed"), "")
-        vs_base = next((diff(c) for k, c in r.unseen_vs_best_baseline.items() if k.startswith(f"{arm} - ")), "")
+        vs_inf = next((_diff(c, unit) for k, c in r.unseen_comparisons.items() if k == f"{arm} - informed"), "")
+        vs_base = next((_diff(c, unit) for k, c in r.unseen_vs_best_baseline.items() if k.startswith(f"{arm} - ")),
+                       "")
         lines.append(f"| {arm} | {a.final[train][0]:.2f} ± {a.final[train][1]:.2f} | "
                      f"{a.final[unseen][0]:.2f} ± {a.final[unseen][1]:.2f} | {vs_inf} | {vs_base} |")
     for kind, b in r.baselines.items():

@@ -106,7 +106,13 @@ def check_resume(out: Path, config: dict[str, Any]) -> None:
                 "old value or choose another --output_dir"
             )
     for key in ("steps", "epochs"):
-        if (old.get("epochs") is None) == (key == "steps") and (new.get(key) or 0) < (old.get(key) or 0):
+        counted = (old.get("epochs") is None) == (key == "steps")  # the one the runs were trained by
+        if counted and old.get("lr_schedule") == "cosine" and new.get(key) != old.get(key):
+            # the runs' lr reached zero at their old last step: a longer run would go on at lr 0
+            raise ValueError(f"cannot resume {out}: --{key}={new.get(key)} here but {old.get(key)} in its "
+                             "config.json, and its runs' cosine lr schedule ends at their last step; keep "
+                             f"--{key}={old.get(key)} or choose another --output_dir")
+        if counted and (new.get(key) or 0) < (old.get(key) or 0):
             raise ValueError(f"cannot resume {out}: --{key}={new.get(key)} is fewer than the {old.get(key)} "
                              "its runs were trained for; choose another --output_dir")
     if (old.get("epochs") is None) != (new.get("epochs") is None):

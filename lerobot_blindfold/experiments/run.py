@@ -143,6 +143,7 @@ class Experiment:
             *launch,
             f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
             "--policy.type=blindfolded_bc", *policy_flags(c.policy),
+            *([f"--policy.lr_cosine_steps={total}"] if c.lr_schedule == "cosine" else []),
             f"--batch_size={c.batch_size // c.processes_per_run}", f"--steps={steps}", f"--save_freq={self.save_freq(total)}",
             f"--log_freq={max(1, self.save_freq(total) // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
             "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={run}",

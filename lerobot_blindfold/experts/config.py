@@ -70,7 +70,7 @@ class ScriptedExpertConfig(ExpertConfig):
     """"optimal": the shortest-path player (informed: the shortest path to the goal; blindfolded: the nearest
     frontier until the goal is seen, then the shortest known path); "humanlike": a Boltzmann-rational player
     (each move drawn with probability proportional to exp(-beta x its cost-to-go), seeded per episode),
-    calibrated on the training levels to the paper's people's steps per demonstration (README). Maze and heist."""
+    calibrated on the training levels to the paper's people's steps per demonstration (docs/measurements.md). Maze and heist."""
     beta: float | None = None
     """The human-like player's rationality (0: random moves; larger: closer to optimal); None: its calibrated
     value. Only with --expert.player=humanlike."""

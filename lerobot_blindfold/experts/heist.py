@@ -156,7 +156,7 @@ class InformedHeistExpert(Expert):
     privileged = True
     HUMANLIKE_BETA: ClassVar[float] = 0.62
     """Calibrated so that its steps are the optimal player's x 2.04, the paper's sighted maze people over a
-    shortest path (28.6 / 14.0 steps; the paper has no heist figure; README)."""
+    shortest path (28.6 / 14.0 steps; the paper has no heist figure; docs/measurements.md)."""
 
     def __init__(self, beta: float | None = None) -> None:
         self.steering = Steering()
@@ -203,7 +203,7 @@ class BlindfoldedHeistExpert(Expert):
 
     HUMANLIKE_BETA: ClassVar[float] = 1.05
     """Calibrated so that its steps are the optimal explorer's x 1.20, the paper's blindfolded maze people over
-    our optimal maze explorer (51.6 / 43.1 steps; the paper has no heist figure; README)."""
+    our optimal maze explorer (51.6 / 43.1 steps; the paper has no heist figure; docs/measurements.md)."""
 
     def __init__(
         self, distribution_mode: str = "easy", use_backgrounds: bool = True, use_monochrome_assets: bool = False,

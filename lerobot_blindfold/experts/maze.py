@@ -69,7 +69,7 @@ class InformedMazeExpert(Expert):
 
     privileged = True
     HUMANLIKE_BETA: ClassVar[float] = 1.1
-    """The beta calibrated to the paper's sighted people (28.6 steps per maze demonstration; README)."""
+    """The beta calibrated to the paper's sighted people (28.6 steps per maze demonstration; docs/measurements.md)."""
 
     def __init__(self, beta: float | None = None) -> None:
         self.beta = check_beta(beta)
@@ -235,7 +235,7 @@ class BlindfoldedMazeExpert(Expert):
     """
 
     HUMANLIKE_BETA: ClassVar[float] = 2.5
-    """The beta calibrated to the paper's blindfolded people (51.6 steps per maze demonstration; README)."""
+    """The beta calibrated to the paper's blindfolded people (51.6 steps per maze demonstration; docs/measurements.md)."""
 
     def __init__(
         self, distribution_mode: str = "easy", use_backgrounds: bool = True, use_monochrome_assets: bool = False,

@@ -111,6 +111,9 @@ class BlindfoldedBCConfig(PreTrainedConfig):
     empty: constant lr."""
     lr_decay_factor: float = 0.5
     """Factor of each step decay."""
+    lr_cosine_steps: int | None = None
+    """Anneal the lr by a cosine from `optimizer_lr` to zero at this step (None: no anneal). The experiment's
+    `--lr_schedule=cosine` sets it to each run's own step count."""
 
     # Frames are standardised per channel (dataset stats, or ImageNet stats under lerobot-train's default
     # `--dataset.use_imagenet_stats=true`): raw [0, 1] inputs leave the IMPALA features so small that the GRU learns
@@ -135,6 +138,8 @@ class BlindfoldedBCConfig(PreTrainedConfig):
                      "image_downsample", "gmm_modes"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a positive integer")
+        if self.lr_cosine_steps is not None and self.lr_cosine_steps < 1:
+            raise ValueError(f"lr_cosine_steps={self.lr_cosine_steps!r} must be a positive step count or None")
         if self.image_embed_dim is not None and self.image_embed_dim < 1:
             raise ValueError(f"image_embed_dim={self.image_embed_dim!r} must be a positive integer or None")
         if self.min_log_std >= self.max_log_std:
@@ -176,9 +181,10 @@ class BlindfoldedBCConfig(PreTrainedConfig):
         )
 
     def get_scheduler_preset(self) -> LRSchedulerConfig | None:
-        if not self.lr_decay_steps:
+        if not self.lr_decay_steps and self.lr_cosine_steps is None:
             return None
-        return StepDecaySchedulerConfig(milestones=list(self.lr_decay_steps), factor=self.lr_decay_factor)
+        return StepDecaySchedulerConfig(milestones=list(self.lr_decay_steps), factor=self.lr_decay_factor,
+                                        cosine_steps=self.lr_cosine_steps)
 
     # -- feature helpers ----------------------------------------------------------------------------------------
     @property
