@@ -33,6 +33,11 @@ VARIANTS: dict[str, list[str]] = {
     "history 4, cosine": ["--policy.history=4", "--lr_schedule=cosine"],
     "2 epochs, lr 2e-3": ["--epochs=2", "--policy.optimizer_lr=2e-3"],
     "encoder [4,8,8]": ["--policy.impala_channels=[4,8,8]"],
+    "runs of 8 windows": ["--policy.window_run=8"],
+    "runs of 4 windows": ["--policy.window_run=4"],
+    "runs of 4, batch 32": ["--policy.window_run=4", "--batch_size=32"],
+    "runs of 8, batch 64, lr 2e-3": ["--policy.window_run=8", "--batch_size=64", "--policy.optimizer_lr=2e-3"],
+    "runs of 4, batch 32, lr 2e-3": ["--policy.window_run=4", "--batch_size=32", "--policy.optimizer_lr=2e-3"],
     "encoder [4,8,8], 2 epochs, lr 2e-3": ["--policy.impala_channels=[4,8,8]", "--epochs=2", "--policy.optimizer_lr=2e-3"],
 }
 

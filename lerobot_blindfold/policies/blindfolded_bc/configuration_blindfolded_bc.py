@@ -43,6 +43,11 @@ class BlindfoldedBCConfig(PreTrainedConfig):
     T steps per optimiser step (delta indices `range(0, T)`), the GRU state carried from chunk to chunk of one
     episode (truncated BPTT, detached) and reset at the next episode, so training sees the context rollout keeps
     (`episode_sampler.py`; lerobot-train's sampler is swapped by `lerobot_patches.episode_chunks`)."""
+    window_run: int = 1
+    """With `train_memory="window"`: 1 draws each batch's windows independently (LeRobot's sampler); K > 1 fills
+    each batch with runs of K windows ending at consecutive frames, and each frame is encoded once for all the
+    windows of its batch that hold it (`window_run_sampler.py`): the same windows and loss terms per epoch, with
+    batch 16, T = 8 and K = 8 30 frames encoded per step instead of 128."""
     rollout_memory: str = "episode"
     """"episode" carries the GRU state through the whole episode (cleared by `reset()`); "window" re-runs the GRU
     from a zero state over the last `history` steps each step, exactly as in training."""
@@ -135,9 +140,12 @@ class BlindfoldedBCConfig(PreTrainedConfig):
         _check_choice("action_head", self.action_head, ("auto", *HEADS))
         _check_choice("discrete_action_selection", self.discrete_action_selection, DISCRETE_SELECTIONS)
         for name in ("history", "hidden_dim", "state_embed_dim", "gru_layers", "num_discrete_actions",
-                     "image_downsample", "gmm_modes"):
+                     "image_downsample", "gmm_modes", "window_run"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a positive integer")
+        if self.window_run > 1 and self.train_memory != "window":
+            raise ValueError(f"window_run={self.window_run} needs train_memory='window' (episode chunks already "
+                             f"encode each frame once), not {self.train_memory!r}")
         if self.lr_cosine_steps is not None and self.lr_cosine_steps < 1:
             raise ValueError(f"lr_cosine_steps={self.lr_cosine_steps!r} must be a positive step count or None")
         if self.image_embed_dim is not None and self.image_embed_dim < 1:

@@ -126,14 +126,21 @@ class EpisodeChunkSampler:
 
 
 def make_sampler(policy: object, lanes: int, dataset_from_indices: Sequence[int], dataset_to_indices: Sequence[int],
-                 **kwargs: object) -> EpisodeChunkSampler | None:
+                 **kwargs: object) -> object | None:
     """lerobot-train's sampler for a `blindfolded_bc` config (``lerobot_patches.register_sampler``): the chunk
-    sampler for `train_memory="episode"`, None (LeRobot's own windows) otherwise."""
-    if getattr(policy, "train_memory", "window") != "episode":
-        return None
-    return EpisodeChunkSampler(
-        dataset_from_indices, dataset_to_indices, chunk=policy.history, lanes=lanes,  # type: ignore[attr-defined]
+    sampler for `train_memory="episode"`, runs of consecutive windows for `window_run > 1`
+    (``window_run_sampler``), None (LeRobot's own independent windows) otherwise."""
+    common = dict(
         seed=int(kwargs.get("seed", 0)), shuffle=bool(kwargs.get("shuffle", True)),
-        episode_indices_to_use=kwargs.get("episode_indices_to_use"),  # type: ignore[arg-type]
-        absolute_to_relative_idx=kwargs.get("absolute_to_relative_idx"),  # type: ignore[arg-type]
+        episode_indices_to_use=kwargs.get("episode_indices_to_use"),
+        absolute_to_relative_idx=kwargs.get("absolute_to_relative_idx"),
     )
+    if getattr(policy, "train_memory", "window") == "episode":
+        return EpisodeChunkSampler(dataset_from_indices, dataset_to_indices, chunk=policy.history,  # type: ignore[attr-defined]
+                                   lanes=lanes, **common)  # type: ignore[arg-type]
+    if int(getattr(policy, "window_run", 1)) > 1:
+        from lerobot_blindfold.policies.blindfolded_bc.window_run_sampler import WindowRunSampler
+
+        return WindowRunSampler(dataset_from_indices, dataset_to_indices, run=policy.window_run,  # type: ignore[attr-defined]
+                                **common)  # type: ignore[arg-type]
+    return None

@@ -91,24 +91,48 @@ class BlindfoldedBCModel(nn.Module):
         parts: list[Tensor] = []
         if self.image_encoder is not None:
             cache = self.feature_cache if self.training else None
-            index = self._frame_indices(batch, b, t) if cache is not None else None
+            share = self.training and cache is None and self.config.window_run > 1
+            index = self._frame_indices(batch, b, t) if cache is not None or share else None
             if cache is not None and index is not None:
                 cache.check_weights(self.image_encoder.backbone)
             for cam, key in enumerate(self.image_keys):
-                img = batch[key]
-                img = img.reshape(b * t, *img.shape[-3:]).to(torch.float32)
-                if self.config.image_downsample > 1:
-                    img = F.avg_pool2d(img, self.config.image_downsample)
-                if self.config.channels_last:
-                    img = img.contiguous(memory_format=torch.channels_last)
-                if index is not None:
-                    parts.append(self._cached_image_features(cam, key, batch, index, img, b, t))
+                img = batch[key].reshape(b * t, *batch[key].shape[-3:])
+                if share and index is not None:
+                    parts.append(self._shared_image_features(key, batch, index, img, b, t))
+                elif index is not None:
+                    parts.append(self._cached_image_features(cam, key, batch, index, self._frames_in(img), b, t))
                 else:
-                    parts.append(self.image_encoder(img).view(b, t, -1))
+                    parts.append(self.image_encoder(self._frames_in(img)).view(b, t, -1))
         if self.state_encoder is not None:
             states = [batch[k].reshape(b, t, d).to(torch.float32) for k, d in zip(self.state_keys, self.state_dims)]
             parts.append(self.state_encoder(torch.cat(states, dim=-1)))
         return self.feature_norm(torch.cat(parts, dim=-1))
+
+    def _frames_in(self, img: Tensor) -> Tensor:
+        """Frames `(N, C, H, W)` as the image encoder takes them: float, pooled, in its memory layout."""
+        img = img.to(torch.float32)
+        if self.config.image_downsample > 1:
+            img = F.avg_pool2d(img, self.config.image_downsample)
+        if self.config.channels_last:
+            img = img.contiguous(memory_format=torch.channels_last)
+        return img
+
+    def _shared_image_features(self, key: str, batch: dict[str, Tensor], index: Tensor, img: Tensor, b: int,
+                               t: int) -> Tensor:
+        """`window_run > 1`: each frame of the batch encoded once for all the windows holding it (its dataset
+        `index`), its features handed to each; padded steps (before an episode's start: masked out of the loss and
+        never read by the GRU) are not encoded. Exact: the encoder sees each sample alone (no batch statistics)."""
+        pad = batch.get(f"{key}_is_pad")
+        real = torch.ones(b * t, dtype=torch.bool, device=img.device) if pad is None else ~pad.reshape(-1).to(img.device)
+        ids = index.to(img.device)[real]
+        unique, inverse = torch.unique(ids, return_inverse=True)
+        order = torch.arange(ids.numel(), device=ids.device)
+        first = torch.full((unique.numel(),), ids.numel(), dtype=torch.long, device=ids.device)
+        first = first.scatter_reduce(0, inverse, order, reduce="amin")
+        feats = self.image_encoder(self._frames_in(img[real][first]))
+        out = feats.new_zeros(b * t, feats.shape[-1])
+        out[real] = feats[inverse]
+        return out.view(b, t, -1)
 
     def _cached_image_features(
         self, cam: int, key: str, batch: dict[str, Tensor], index: Tensor, img: Tensor, b: int, t: int
