@@ -76,8 +76,15 @@ def _job(variant: str, arm: str, seed: int, experiment: str, out: str) -> dict:
     eval_s = time.perf_counter() - start
     close_envs(envs)
     return {"variant": variant, "arm": arm, "seed": seed, "steps": steps,
-            "frames": steps * cfg.batch_size * cfg.policy.history, "train_s": round(train_s, 1),
+            "frames": steps * _frames_per_step(cfg.batch_size, cfg.policy.history, cfg.policy.window_run),
+            "train_s": round(train_s, 1),
             "eval_s": round(eval_s, 1), "train_score": scores[train_suite]["score"]}
+
+
+def _frames_per_step(batch: int, history: int, run: int) -> int:
+    """Frames the encoder processes per step: every window's, or each run's once (``window_run``; at most, since
+    padded steps before an episode's start are not encoded)."""
+    return batch * history if run == 1 else -(-batch // run) * (run + history - 1)
 
 
 def _table(rows: list[dict]) -> str:
