@@ -197,7 +197,7 @@ def test_a_folder_written_before_the_env_was_nested_resumes(tmp_path) -> None:
     check_resume(tmp_path, encode_config(cfg))  # nothing refused
     now = json.loads(json.dumps(encode_config(cfg)))
     now.pop("forecast")  # a launch setting (resumable), which a config written before it cannot hold
-    assert now["policy"].pop("lr_cosine_steps") is None  # a policy field added since, unset: compares as missing
+    assert "window_run" not in legacy["policy"]  # a policy field added since: at its default, what it did then
     assert env_from_config(legacy) == cfg.env and upgrade_config(legacy) == now
     with pytest.raises(ValueError, match=r"--env.train_levels='0:6' here but '0:12' in its config.json"):
         check_resume(tmp_path, encode_config(parse_args(["--preset=maze-tiny", "--env.train_levels=0:6"])))

@@ -221,7 +221,8 @@ LEGACY_ENV_FIELDS = {"distribution_mode": "distribution_mode", "train_levels": "
 def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
     """A saved experiment config in today's form: one written before the env was nested (``game`` and the
     mirrored fields above) gets the ``env`` those stood for, with every other env field at its default as it
-    was then, and one written before ``expert_player`` existed recorded with the optimal experts; so old
+    was then; one written before ``expert_player`` existed recorded with the optimal experts; one written before
+    a policy field or ``lr_schedule`` existed has them at their defaults (the behaviour before them); so old
     experiment folders resume (``resume.check_resume``) and report (``env_from_config``)."""
     if "expert_player" not in config:  # written before the experts had a human-like player: optimal ones
         arms = [a if not isinstance(a, Mapping) or "player" in a else {**a, "player": None}
@@ -229,6 +230,12 @@ def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
         config = {**config, "expert_player": "optimal", **({"arms": arms} if "arms" in config else {})}
     if "lr_schedule" not in config:  # written before the cosine schedule: a constant lr
         config = {**config, "lr_schedule": "constant"}
+    policy = config.get("policy")
+    if isinstance(policy, Mapping):  # a policy field added since is at its default: what the code did before it
+        defaults = draccus.encode(BlindfoldedBCConfig(device=policy.get("device", "cpu")))
+        missing = {k: v for k, v in defaults.items() if k not in policy}
+        if missing:
+            config = {**config, "policy": {**policy, **missing}}
     if "game" not in config:
         return dict(config)
     cls = env_class(config["game"])
