@@ -64,7 +64,9 @@ def _experiment_folder(tmp_path: Path, provenance: dict | None) -> Path:
 
 def test_add_keeps_a_run_without_its_paths_and_render_fills_the_blocks(tmp_path: Path) -> None:
     prov = {"commit": "abc1234+changes", "machine": "2 cores of a test CPU", "device": "cpu",
-            "command": "lerobot-blindfold-experiment --preset=maze-quick", "wall_s": 745.0, "date": "2026-12-25"}
+            "wall_s": 745.0, "date": "2026-12-25"}
+    out = tmp_path / "runs" / "maze-quick"
+    prov["command"] = f"lerobot-blindfold-experiment --preset=maze-quick --output_dir={out}"
     out = _experiment_folder(tmp_path, prov)
     repo = tmp_path / "repo"
     (repo / "docs").mkdir(parents=True)
@@ -74,6 +76,7 @@ def test_add_keeps_a_run_without_its_paths_and_render_fills_the_blocks(tmp_path:
     kept = json.loads((repo / "docs" / "results" / "maze-quick-abc1234.json").read_text())
     assert str(tmp_path) not in json.dumps(kept)  # nothing of this machine's paths
     assert kept["provenance"]["commit"] == "abc1234+changes"
+    assert kept["provenance"]["command"] == "lerobot-blindfold-experiment --preset=maze-quick"  # no --output_dir
 
     assert results_page.main(["render", "--check", "--repo", str(repo)]) == 1  # the block is stale
     assert results_page.main(["render", "--repo", str(repo)]) == 0

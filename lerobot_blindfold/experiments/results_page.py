@@ -22,6 +22,7 @@ import json
 import os
 import platform
 import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -109,6 +110,8 @@ def summarize(out: Path, label: str | None = None, **given: Any) -> tuple[str, d
     prov["label"] = label
     data["output_dir"] = ""
     data["config"] = {**data["config"], "output_dir": None}
+    # the command as a reader reruns it: without the folder it wrote into (this machine's path)
+    prov["command"] = shlex.join(a for a in shlex.split(str(prov["command"])) if not a.startswith("--output_dir="))
     for arm in data["arms"].values():
         arm["dataset"] = Path(arm["dataset"]).name  # the folder's name under data/, not this machine's path
     commit = str(prov["commit"]).split("+")[0]
