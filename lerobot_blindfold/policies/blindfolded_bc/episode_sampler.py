@@ -23,6 +23,8 @@ from collections.abc import Iterator, Sequence
 import numpy as np
 import torch
 
+from lerobot_blindfold.policies.blindfolded_bc.resumable_sampler import ResumableSampler
+
 
 def chunks_per_episode(lengths: Sequence[int], chunk: int) -> np.ndarray:
     """How many `chunk`-frame pieces each episode is cut into (the last one padded at the episode's end)."""
@@ -34,12 +36,11 @@ def steps_per_epoch(lengths: Sequence[int], chunk: int, lanes: int) -> int:
     return max(1, math.ceil(int(chunks_per_episode(lengths, chunk).sum()) / int(lanes)))
 
 
-class EpisodeChunkSampler:
+class EpisodeChunkSampler(ResumableSampler):
     """Dataset indices of chunk starts, `lanes` per step, each lane walking whole episodes in order.
 
     Duck-types LeRobot's `EpisodeAwareSampler` where `lerobot-train` uses it: `__len__` (positions per epoch),
-    `__iter__` (one epoch, advancing it), `state_dict` / `load_state_dict` with `{"epoch", "start_index"}` as
-    `compute_sampler_state` computes them for a resume.
+    `__iter__` (one epoch, advancing it) and the resume interface of `ResumableSampler`.
     """
 
     def __init__(
@@ -49,44 +50,21 @@ class EpisodeChunkSampler:
         *,
         chunk: int,
         lanes: int,
-        seed: int = 0,
-        shuffle: bool = True,
-        episode_indices_to_use: Sequence[int] | None = None,
-        absolute_to_relative_idx: dict[int, int] | None = None,
+        **kwargs: object,
     ) -> None:
         if chunk < 1 or lanes < 1:
             raise ValueError(f"chunk={chunk} and lanes={lanes} must be positive integers")
-        starts = np.asarray(dataset_from_indices, dtype=np.int64)
-        ends = np.asarray(dataset_to_indices, dtype=np.int64)
-        used = np.arange(len(starts)) if episode_indices_to_use is None else np.asarray(episode_indices_to_use)
-        used = used[ends[used] > starts[used]]
-        if len(used) == 0:
-            raise ValueError("EpisodeChunkSampler: the dataset has no non-empty episode")
-        self._starts = starts[used]
-        self._chunks = chunks_per_episode(ends[used] - starts[used], chunk)
-        self.chunk, self.lanes, self.seed, self.shuffle = int(chunk), int(lanes), int(seed), shuffle
-        self.steps_per_epoch = steps_per_epoch(ends[used] - starts[used], chunk, lanes)
-        self._absolute_to_relative = absolute_to_relative_idx
-        self._epoch = 0
-        self._start_index = 0
+        super().__init__(dataset_from_indices, dataset_to_indices, **kwargs)  # type: ignore[arg-type]
+        self._chunks = chunks_per_episode(self._ends - self._starts, chunk)
+        self.chunk, self.lanes = int(chunk), int(lanes)
+        self.steps_per_epoch = steps_per_epoch(self._ends - self._starts, chunk, lanes)
 
     # -- LeRobot's sampler interface ----------------------------------------------------------------------------
     def __len__(self) -> int:
         return self.steps_per_epoch * self.lanes
 
-    def set_epoch(self, epoch: int) -> None:
-        self._epoch = epoch
-
-    def state_dict(self) -> dict:
-        return {"epoch": self._epoch, "start_index": self._start_index}
-
-    def load_state_dict(self, state: dict) -> None:
-        self._epoch, self._start_index = int(state["epoch"]), int(state["start_index"])
-
     def __iter__(self) -> Iterator[int]:
-        epoch, start = self._epoch, self._start_index
-        self._epoch += 1
-        self._start_index = 0
+        epoch, start = self._advance()
         first = epoch * self.steps_per_epoch + start // self.lanes
         last = (epoch + 1) * self.steps_per_epoch
         return (self._relative(int(i)) for row in self.rows(first, last) for i in row)
@@ -120,9 +98,6 @@ class EpisodeChunkSampler:
             for lane in np.flatnonzero(piece >= self._chunks[episode]):
                 episode[lane], piece[lane] = self._queue(next_q), 0
                 next_q += 1
-
-    def _relative(self, index: int) -> int:
-        return self._absolute_to_relative[index] if self._absolute_to_relative is not None else index
 
 
 def make_sampler(policy: object, lanes: int, dataset_from_indices: Sequence[int], dataset_to_indices: Sequence[int],

@@ -19,51 +19,27 @@ from collections.abc import Iterator, Sequence
 import numpy as np
 import torch
 
+from lerobot_blindfold.policies.blindfolded_bc.resumable_sampler import ResumableSampler
 
-class WindowRunSampler:
+
+class WindowRunSampler(ResumableSampler):
     """Dataset indices, one per frame and epoch, in runs of `run` consecutive frames shuffled as runs.
 
     Duck-types LeRobot's `EpisodeAwareSampler` where `lerobot-train` uses it: `__len__`, `__iter__` (one epoch,
-    advancing it), `set_epoch`, `state_dict` / `load_state_dict` with `{"epoch", "start_index"}`.
+    advancing it) and the resume interface of `ResumableSampler`.
     """
 
-    def __init__(
-        self,
-        dataset_from_indices: Sequence[int],
-        dataset_to_indices: Sequence[int],
-        *,
-        run: int,
-        seed: int = 0,
-        shuffle: bool = True,
-        episode_indices_to_use: Sequence[int] | None = None,
-        absolute_to_relative_idx: dict[int, int] | None = None,
-    ) -> None:
+    def __init__(self, dataset_from_indices: Sequence[int], dataset_to_indices: Sequence[int], *, run: int,
+                 **kwargs: object) -> None:
         if run < 1:
             raise ValueError(f"run={run} must be a positive integer")
-        starts = np.asarray(dataset_from_indices, dtype=np.int64)
-        ends = np.asarray(dataset_to_indices, dtype=np.int64)
-        used = np.arange(len(starts)) if episode_indices_to_use is None else np.asarray(episode_indices_to_use)
-        used = used[ends[used] > starts[used]]
-        if len(used) == 0:
-            raise ValueError("WindowRunSampler: the dataset has no non-empty episode")
-        self._frames = np.concatenate([np.arange(starts[e], ends[e]) for e in used])
+        super().__init__(dataset_from_indices, dataset_to_indices, **kwargs)  # type: ignore[arg-type]
+        self._frames = np.concatenate([np.arange(a, b) for a, b in zip(self._starts, self._ends, strict=True)])
         self._runs = -(-len(self._frames) // int(run))
-        self.run, self.seed, self.shuffle = int(run), int(seed), shuffle
-        self._absolute_to_relative = absolute_to_relative_idx
-        self._epoch = 0
-        self._start_index = 0
+        self.run = int(run)
 
     def __len__(self) -> int:
         return len(self._frames)
-
-    def set_epoch(self, epoch: int) -> None:
-        self._epoch = epoch
-
-    def state_dict(self) -> dict:
-        return {"epoch": self._epoch, "start_index": self._start_index}
-
-    def load_state_dict(self, state: dict) -> None:
-        self._epoch, self._start_index = int(state["epoch"]), int(state["start_index"])
 
     def order(self, epoch: int) -> np.ndarray:
         """Every frame's dataset index once, in epoch `epoch`'s order."""
@@ -75,10 +51,5 @@ class WindowRunSampler:
         return self._frames[positions[positions < len(self._frames)]]
 
     def __iter__(self) -> Iterator[int]:
-        epoch, start = self._epoch, self._start_index
-        self._epoch += 1
-        self._start_index = 0
+        epoch, start = self._advance()
         return (self._relative(int(i)) for i in self.order(epoch)[start:])
-
-    def _relative(self, index: int) -> int:
-        return self._absolute_to_relative[index] if self._absolute_to_relative is not None else index
