@@ -3,7 +3,7 @@
 Each variant is the maze-quick preset with a few flags changed. For each (variant, arm, seed) the experiment's own
 training runs (``Experiment.train``: its steps from the epochs, its lerobot-train command) on the demonstrations an
 earlier maze-quick run recorded, and the final checkpoint plays the preset's 60 episodes on the *training* levels:
-the unseen suite is never built here, so nothing chosen from this table has seen a test level. The table gives the
+the unseen suite is never played here (its envs are closed before any episode), so nothing chosen from this table has seen a test level. The table gives the
 frames each run's encoder processed (steps x batch x history), its training wall and the training-level score.
 
     .venv/bin/python benchmarks/compute_levers.py --experiment outputs/experiments/maze-quick \\
