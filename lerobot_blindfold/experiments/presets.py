@@ -90,12 +90,13 @@ PRESETS: dict[str, list[str]] = {
     ],
     # The paper's Table 8 at its data size on 2 CPU cores: 100 levels x 20 demonstrations, BC, BC-ext (the informed
     # expert with as many demonstrations as give the blindfolded arm's total steps) and BF-BC, 5 seeds, 6
-    # checkpoints. maze-quick's network and 4 epochs per arm (with 5x the data per level, 5x its steps). Not yet
-    # measured: from maze-quick's cost per frame, ~1 h 45 min on the 2 cores behind its 7-minute runs and 3-5 h on
-    # one 3x slower per step (#32); `--expert_player=humanlike` for the people-like experts.
+    # checkpoints (every third of an epoch). maze-quick's network; 2 epochs per arm, set from the training-level
+    # curves at 10 per level (1 epoch there: informed 6.0, blindfolded 7.0; 2: 9.2, 9.2; 4: 9.9, 9.6), since 2
+    # epochs at 20 per level are 4 at 10 in steps and frames and 4 epochs would not fit 3 hours on 2 cores;
+    # `--expert_player=humanlike` for the people-like experts.
     "maze-table8": [
         *MAZE_100, "--arms=[informed,informed-ext,blindfolded]",
-        "--episodes_per_level=20", "--seeds=[0,1,2,3,4]", "--epochs=4", "--eval_points=6", "--batch_size=16",
+        "--episodes_per_level=20", "--seeds=[0,1,2,3,4]", "--epochs=2", "--eval_points=6", "--batch_size=16",
         *CPU_POLICY, "--eval_episodes=60", "--eval_batch_size=60",
     ],
     # A few minutes: the end-to-end test's preset.
