@@ -24,7 +24,7 @@ def test_the_preset_is_table_8s_protocol() -> None:
     cfg = parse_args(["--preset=maze-table8"])
     assert cfg.arms == ["informed", "informed-ext", "blindfolded"]
     assert (cfg.env.train_levels, cfg.episodes_per_level, len(cfg.seeds), cfg.eval_points) == ("0:100", 20, 5, 6)
-    assert cfg.policy.device == "cpu" and cfg.epochs == 4
+    assert cfg.policy.device == "cpu" and cfg.epochs == 2
 
 
 @pytest.mark.slow
