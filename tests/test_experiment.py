@@ -205,11 +205,13 @@ def test_a_folder_written_before_the_env_was_nested_resumes(tmp_path) -> None:
 
 @pytest.mark.slow
 def test_tiny_peg_experiment_end_to_end(tmp_path, capsys) -> None:
-    """peg-tiny: both peg experts record, lerobot-train fits the camera+state GRU with its mixture head over a
-    frozen trunk's cached features, and the evaluation reports success per shape on the training and the unseen
-    shapes."""
+    """peg-tiny with the encoder pretrained: both peg experts record, the stage learns the ResNet-10 trunk from
+    exploration frames of the training shape, lerobot-train fits the camera+state GRU with its mixture head over
+    that trunk frozen (its cached features), and the evaluation reports success per shape on the training and
+    the unseen shapes."""
     out = tmp_path / "peg"
-    run_experiment(["--preset=peg-tiny", f"--output_dir={out}"])
+    run_experiment(["--preset=peg-tiny", f"--output_dir={out}", "--pretrain.enabled=true",
+                    "--pretrain.episodes_per_shape=2", "--pretrain.episode_steps=4", "--pretrain.steps=3"])
     note = "peg-tiny is a pipeline check: it runs every stage on tiny data for a few training steps, so its scores"
     assert capsys.readouterr().out.strip().splitlines()[-1].startswith(f"note: {note}")  # said last on the console
     saved = json.loads((out / "results.json").read_text())
@@ -237,8 +239,11 @@ def test_tiny_peg_experiment_end_to_end(tmp_path, capsys) -> None:
     table = (out / "results.md").read_text()
     assert "train shapes square; unseen shapes circle" in table and "| arm | square | circle* |" in table
     assert f"**{note}" in table.split("\n| arm |")[0]  # and in the table's caption
-    # The checkpoint trained on cached features also runs under LeRobot's own `lerobot-eval` (live frames).
+    # The runs' trunk is the pretrained one, unchanged, and sees a frame as the stage did: through LeRobot's own
+    # preprocessor (ImageNet statistics) and the policy's pooling, the same features.
     checkpoint = out / "runs" / "blindfolded" / "seed0" / "checkpoints" / "last" / "pretrained_model"
+    _the_trunk_is_the_pretrained_one(out, checkpoint)
+    # The checkpoint trained on cached features also runs under LeRobot's own `lerobot-eval` (live frames).
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl", "WANDB_MODE": "disabled"}
     proc = subprocess.run([
         str(Path(sys.executable).with_name("lerobot-eval")), f"--policy.path={checkpoint}", "--policy.device=cpu",
@@ -248,6 +253,36 @@ def test_tiny_peg_experiment_end_to_end(tmp_path, capsys) -> None:
     assert proc.returncode == 0, proc.stderr[-3000:]
     groups = json.loads((tmp_path / "eval" / "eval_info.json").read_text())["per_group"]
     assert set(groups) == {"train_shapes", "unseen_shapes"} and all(g["n_episodes"] == 1 for g in groups.values())
+
+
+def _the_trunk_is_the_pretrained_one(out: Path, checkpoint: Path) -> None:
+    import torch
+    from lerobot.policies.factory import make_pre_post_processors
+    from safetensors.torch import load_file
+
+    from lerobot_blindfold.experiments.pretrain import frames_in
+    from lerobot_blindfold.policies.blindfolded_bc.encoders import make_resnet10
+    from lerobot_blindfold.policies.blindfolded_bc.modeling_blindfolded_bc import BlindfoldedBCPolicy
+
+    (folder,) = (out / "encoder").glob("*/")
+    assert json.loads((folder / "encoder.json").read_text())["shapes"] == ["square"]  # the training shape only
+    pretrained = load_file(str(folder / "resnet10.safetensors"))
+    policy = BlindfoldedBCPolicy.from_pretrained(checkpoint).eval()
+    trunk = policy.model.image_encoder.backbone.state_dict()
+    assert set(pretrained) == set(trunk) and all(torch.equal(pretrained[k], trunk[k]) for k in pretrained)
+    pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
+    frames = np.load(folder / "frames.npz")["frames"][:3, 0]  # wrist_1, three steps
+    batch = {"observation.images.wrist_1": torch.as_tensor(frames).permute(0, 3, 1, 2).float() / 255,
+             "observation.images.wrist_2": torch.as_tensor(frames).permute(0, 3, 1, 2).float() / 255,
+             "observation.state": torch.zeros(3, 19)}
+    seen = pre(batch)["observation.images.wrist_1"]
+    stage = make_resnet10()
+    stage.fc = torch.nn.Identity()
+    stage.load_state_dict(pretrained)
+    with torch.no_grad():
+        ours = policy.model.image_encoder.trunk(policy.model._frames_in(seen))
+        theirs = stage.eval()(frames_in(frames, policy.config.image_downsample))
+    torch.testing.assert_close(ours, theirs, rtol=1e-4, atol=1e-5)
 
 
 def test_peg_arms_and_presets() -> None:

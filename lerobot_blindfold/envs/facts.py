@@ -62,6 +62,10 @@ class GameFacts:
     """The untrained baselines that fit the game; the experiment evaluates all of them by default."""
     moves: tuple[int, ...] | None = None
     """The expert's moves in the env's full action indices (the ``random-moves`` baseline draws from them)."""
+    pretrain_frames: str | None = None
+    """``"module:function"`` giving exploration frames of the training suite with simulator-privileged labels, for
+    the experiment's encoder pretraining (``experiments.pretrain``): ``fn(env_cfg, episodes_per_task,
+    episode_steps, seed)`` -> the arrays ``peg.exploration.explore`` returns; None: the game has none."""
     exploration: str = "lerobot_blindfold.metrics:replay_rows"
     """``"module:function"`` giving a dataset's per-episode exploration rows (``metrics.dataset_metrics``)."""
     exploration_labels: tuple[str, str] = ("map coverage", "visitation entropy (bits)")

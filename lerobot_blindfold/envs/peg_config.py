@@ -81,6 +81,7 @@ class BlindfoldPegEnv(EnvConfig):
         experts={"informed": "lerobot_blindfold.experts.peg:InformedPegExpert",
                  "blindfolded": "lerobot_blindfold.experts.peg:BlindfoldedPegExpert"},
         exploration="lerobot_blindfold.metrics:peg_rows",
+        pretrain_frames="lerobot_blindfold.envs.peg_config:exploration_frames",
         exploration_labels=("yaw travelled / 2 pi", "yaw-histogram entropy (bits)"),
         score_text="insertion success rate (%)", episodes_text="attempts per shape and seed",
         exploration_text=" Coverage = yaw travelled / 2 pi; entropy of the yaw histogram (20 bins).",
@@ -205,3 +206,12 @@ class BlindfoldPegEnv(EnvConfig):
         if self.unseen_shape_list:
             suites[unseen] = {0: self.make_suite(self.unseen_shape_list, n_envs, use_async_envs)}
         return suites
+
+
+def exploration_frames(env_cfg: BlindfoldPegEnv, episodes_per_shape: int, episode_steps: int,
+                       seed: int) -> dict:
+    """The encoder-pretraining frames of ``env_cfg``'s training shapes (``peg.exploration.explore``), played
+    in its env settings."""
+    from lerobot_blindfold.peg.exploration import explore
+
+    return explore(env_cfg.gym_kwargs, env_cfg.train_shape_list, episodes_per_shape, episode_steps, seed)

@@ -41,6 +41,7 @@ from lerobot_blindfold.envs.facts import GameFacts
 from lerobot_blindfold.envs.procgen_configs import BlindfoldMazeEnv
 from lerobot_blindfold.experiments.arms import ArmConfig, parse_arm
 from lerobot_blindfold.experiments.launch import LAUNCHERS, RayConfig
+from lerobot_blindfold.experiments.pretrain import EncoderPretrainConfig
 from lerobot_blindfold.experts.config import PLAYERS, ExpertConfig, ScriptedExpertConfig
 from lerobot_blindfold.policies.blindfolded_bc.configuration_blindfolded_bc import BlindfoldedBCConfig
 
@@ -95,6 +96,9 @@ class ExperimentConfig:
     lr_schedule: str = "constant"
     """"constant": `--policy.optimizer_lr` throughout (or its `--policy.lr_decay_steps`); "cosine": annealed by a
     cosine to zero over each run's own steps (the arms' step counts differ; `--policy.lr_cosine_steps`)."""
+    pretrain: EncoderPretrainConfig = field(default_factory=EncoderPretrainConfig)
+    """``--pretrain.enabled=true``: learn the image encoder once from exploration frames of the training suite
+    (peg), then train every run on it frozen, its features cached (``pretrain.py``); ``--pretrain.<field>``."""
     policy: BlindfoldedBCConfig = field(default_factory=lambda: BlindfoldedBCConfig(device="cpu", push_to_hub=False))
     """The policy every arm trains: any field of ``blindfolded_bc`` as ``--policy.<field>=...`` (e.g.
     ``--policy.history=8 --policy.hidden_dim=128 --policy.optimizer_lr=1e-3``); lerobot-train gets each field set
@@ -168,6 +172,15 @@ class ExperimentConfig:
         if self.lr_schedule == "cosine" and self.policy.lr_cosine_steps is not None:
             raise ValueError(f"--policy.lr_cosine_steps={self.policy.lr_cosine_steps} and --lr_schedule=cosine both "
                              "set the anneal; give one (--lr_schedule=cosine anneals over each run's steps)")
+        if self.pretrain.enabled:
+            if not facts.pretrain_frames:
+                raise ValueError(f"--pretrain.enabled=true needs a game with an explorer for its frames; "
+                                 f"--env.type={self.env.type} has none (blindfold_peg has)")
+            if self.policy.image_encoder not in ("auto", "resnet10") or self.policy.resnet_pretrained_path:
+                raise ValueError(f"--pretrain.enabled=true trains the ResNet-10 encoder the runs use; drop "
+                                 f"--policy.image_encoder={self.policy.image_encoder!r} / "
+                                 f"--policy.resnet_pretrained_path={self.policy.resnet_pretrained_path!r}")
+            self.policy.image_encoder, self.policy.freeze_image_encoder = "resnet10", True
         if self.parallel < 1:
             raise ValueError(f"parallel={self.parallel} must be >= 1")
         if self.train_launcher not in TRAIN_LAUNCHERS:
@@ -222,7 +235,7 @@ def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
     """A saved experiment config in today's form: one written before the env was nested (``game`` and the
     mirrored fields above) gets the ``env`` those stood for, with every other env field at its default as it
     was then; one written before ``expert_player`` existed recorded with the optimal experts; one written before
-    a policy field or ``lr_schedule`` existed has them at their defaults (the behaviour before them); so old
+    a policy field, ``lr_schedule`` or ``pretrain`` existed has them at their defaults (the behaviour before them); so old
     experiment folders resume (``resume.check_resume``) and report (``env_from_config``)."""
     if "expert_player" not in config:  # written before the experts had a human-like player: optimal ones
         arms = [a if not isinstance(a, Mapping) or "player" in a else {**a, "player": None}
@@ -230,6 +243,8 @@ def upgrade_config(config: Mapping[str, Any]) -> dict[str, Any]:
         config = {**config, "expert_player": "optimal", **({"arms": arms} if "arms" in config else {})}
     if "lr_schedule" not in config:  # written before the cosine schedule: a constant lr
         config = {**config, "lr_schedule": "constant"}
+    if "pretrain" not in config:  # written before encoder pretraining: none
+        config = {**config, "pretrain": draccus.encode(EncoderPretrainConfig())}
     policy = config.get("policy")
     if isinstance(policy, Mapping):  # a policy field added since is at its default: what the code did before it
         defaults = draccus.encode(BlindfoldedBCConfig(device=policy.get("device", "cpu")))

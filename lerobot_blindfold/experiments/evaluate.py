@@ -114,6 +114,8 @@ def evaluate_checkpoint(
     policy_cfg = PreTrainedConfig.from_pretrained(checkpoint)
     policy_cfg.pretrained_path = Path(checkpoint)
     policy_cfg.device = device
+    if getattr(policy_cfg, "resnet_pretrained_path", None):  # the checkpoint holds the trunk the file started it
+        policy_cfg.resnet_pretrained_path = None  # from; a moved experiment folder no longer has that file there
     for name, value in (policy_overrides or {}).items():
         if not hasattr(policy_cfg, name):
             raise ValueError(f"policy override {name!r} is not a field of {type(policy_cfg).__name__}")

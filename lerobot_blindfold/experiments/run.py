@@ -50,6 +50,7 @@ from lerobot_blindfold.experiments.launch import (
     stop_on_signals,
 )
 from lerobot_blindfold.experiments.presets import DEVICE_ORDER, parse_args, pipeline_check_note
+from lerobot_blindfold.experiments.pretrain import WEIGHTS, stage_key
 from lerobot_blindfold.experiments.results_page import provenance
 from lerobot_blindfold.experiments.resume import (
     DRIVER_LOCK,
@@ -107,7 +108,32 @@ class Experiment:
         inf = json.loads((informed / "meta" / "info.json").read_text())["total_frames"]
         return max(1, math.ceil(self.cfg.episodes_per_level * blind / max(1, inf)))
 
-    # -- 2. training --------------------------------------------------------------------------------
+    # -- 2. the encoder (--pretrain.enabled) and training -------------------------------------------
+    def encoder_weights(self) -> Path:
+        """Where the pretraining stage puts the frozen encoder every run starts from (keyed by its settings)."""
+        key = stage_key(self.cfg.pretrain, encode_env(self.cfg.env), self.cfg.policy.image_downsample)
+        return self.out / "encoder" / key / WEIGHTS
+
+    def pretrain(self) -> Path:
+        """The encoder-pretraining stage, in a single-threaded process of its own (``experiments.pretrain``)."""
+        weights = self.encoder_weights()
+        if not (weights.exists() and weights.with_name("encoder.json").exists()):
+            c = self.cfg
+            cmd = [sys.executable, "-m", "lerobot_blindfold.experiments.pretrain", f"--out={weights.parent.parent}",
+                   f"--env-json={json.dumps(encode_env(c.env))}", f"--env-module={type(c.env).__module__}",
+                   f"--pretrain-json={json.dumps(draccus.encode(c.pretrain))}",
+                   f"--downsample={c.policy.image_downsample}"]
+            weights.parent.mkdir(parents=True, exist_ok=True)
+            log_path = weights.parent.parent / "pretrain.log"
+            with open(log_path, "a") as fh:
+                code = run_child(cmd, fh, _child_env())
+            if code != 0:
+                raise RuntimeError(f"encoder pretraining failed; see {log_path}")
+        return weights
+
+    def _encoder_flags(self) -> list[str]:
+        return [f"--policy.resnet_pretrained_path={self.encoder_weights()}"] if self.cfg.pretrain.enabled else []
+
     def run_dir(self, arm: ArmConfig, seed: int) -> Path:
         return self.out / "runs" / self.dataset_dir(arm).name / f"seed{seed}"
 
@@ -143,7 +169,7 @@ class Experiment:
             *launch,
             f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
             "--policy.type=blindfolded_bc", *policy_flags(c.policy),
-            *([f"--policy.lr_cosine_steps={total}"] if c.lr_schedule == "cosine" else []),
+            *([f"--policy.lr_cosine_steps={total}"] if c.lr_schedule == "cosine" else []), *self._encoder_flags(),
             f"--batch_size={c.batch_size // c.processes_per_run}", f"--steps={steps}", f"--save_freq={self.save_freq(total)}",
             f"--log_freq={max(1, self.save_freq(total) // 2)}", f"--seed={seed}", f"--num_workers={c.num_workers}",
             "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={run}",
@@ -159,7 +185,7 @@ class Experiment:
             # are given again here, so a copied or moved experiment folder trains into itself, not its origin.
             cmd = [*launch, f"--config_path={final / 'train_config.json'}", "--resume=true", f"--steps={steps}",
                    f"--save_freq={self.save_freq(total)}", f"--output_dir={run}",
-                   f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}"]
+                   f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}", *self._encoder_flags()]
         elif run.exists():
             shutil.rmtree(run)  # died before its first checkpoint: start over
         run.parent.mkdir(parents=True, exist_ok=True)
@@ -262,8 +288,10 @@ class Experiment:
             jobs.append(Job(("record", "informed"), record_job, ("informed",)))
         jobs += [Job(("record", a.name), record_job, (a.name,), after=(("record", "blindfolded"), ("record", "informed")))
                  for a in self.cfg.arm_specs if a.extended]
-        jobs += [Job(("run", a.name, seed), train_eval_job, (a.name, seed), after=(("record", a.name),), training=True,
-                     cost=training_cost) for a in self.cfg.arm_specs for seed in self.cfg.seeds]
+        encoder = (("pretrain",),) if self.cfg.pretrain.enabled else ()
+        jobs += [Job(("pretrain",), pretrain_job, ())] if encoder else []
+        jobs += [Job(("run", a.name, seed), train_eval_job, (a.name, seed), after=(("record", a.name), *encoder),
+                     training=True, cost=training_cost) for a in self.cfg.arm_specs for seed in self.cfg.seeds]
         jobs += [Job(("baseline", kind), baseline_job, (kind,)) for kind in self.cfg.baselines]
         return jobs
 
@@ -376,12 +404,17 @@ def record_job(cfg: ExperimentConfig, arm: str, *matched: Path) -> Path:
     return exp.record(_arm(cfg, arm), per_level)
 
 
-def train_eval_job(cfg: ExperimentConfig, arm: str, seed: int, dataset: Path) -> dict[int, Any]:
+def pretrain_job(cfg: ExperimentConfig) -> Path:
+    """Learn the frozen encoder every run trains on (``--pretrain.enabled``)."""
+    return Experiment(cfg).pretrain()
+
+
+def train_eval_job(cfg: ExperimentConfig, arm: str, seed: int, dataset: Path, *_: Any) -> dict[int, Any]:
     """Train one (arm, seed) and evaluate each of its checkpoints."""
     return Experiment(cfg).job(_arm(cfg, arm), seed, dataset)
 
 
-def training_cost(cfg: ExperimentConfig, arm: str, seed: int, dataset: Path) -> float:
+def training_cost(cfg: ExperimentConfig, arm: str, seed: int, dataset: Path, *_: Any) -> float:
     """A training job's expected work for the local launcher's longest-first order: its steps."""
     return Experiment(cfg).steps(dataset)
 
