@@ -106,3 +106,25 @@ def test_the_experiment_runs_the_stage_before_training_and_refuses_what_cannot_a
     changed = parse_args(["--preset=peg-tiny", "--pretrain.enabled=true", "--pretrain.steps=9"])
     with pytest.raises(ValueError, match=r"--pretrain.steps=9 here but 800 in its config.json"):
         check_resume(tmp_path, encode_config(changed))
+
+
+def test_the_forecast_counts_the_stage_and_each_runs_first_encoding(tmp_path) -> None:
+    from lerobot_blindfold.experiments.forecast import Pace, _pretrain_s, forecast
+
+    exp = Experiment(parse_args(["--preset=peg-tiny", "--pretrain.enabled=true", "--pretrain.steps=2",
+                                 "--pretrain.batch_size=2", f"--output_dir={tmp_path}"]))
+    base = dict(record_frame_s=1.0, demo_steps={"informed": 5.0, "blindfolded": 9.0}, train_step_s=1.0,
+                eval_frame_s=0.0, env_frame_s=0.0, episode_frames=10.0)
+    plain = forecast(exp, exp.jobs(), Pace(**base))
+    fc = forecast(exp, exp.jobs(), Pace(**base, encode_frame_s=0.5, pretrain_s=30.0))
+    assert fc.costs[("pretrain",)] == 30.0 and plain.costs[("pretrain",)] == 0.0
+    for arm, steps in (("informed", 5.0), ("blindfolded", 9.0)):  # 2 demonstrations x steps frames, 0.5 s each
+        assert fc.costs[("run", arm, 0)] - plain.costs[("run", arm, 0)] == pytest.approx(2 * steps * 0.5)
+    # Measured: the exploration at the recorder's pace per frame plus the optimiser steps; none once on disk.
+    measured = _pretrain_s(exp, record_frame_s=0.0)
+    assert measured > 0.0
+    # peg-tiny trains on one shape: 60 exploration episodes of 41 frames, 1 s each here
+    assert _pretrain_s(exp, record_frame_s=1.0) - measured == pytest.approx(60 * 41, abs=5)
+    exp.encoder_weights().parent.mkdir(parents=True)
+    exp.encoder_weights().write_bytes(b"")
+    assert _pretrain_s(exp, record_frame_s=1.0) == 0.0

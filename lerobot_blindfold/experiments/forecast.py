@@ -53,6 +53,11 @@ class Pace:
     """One env step without a policy (the random baselines)."""
     episode_frames: float
     """Env steps per evaluation episode (random moves on the unseen suite)."""
+    encode_frame_s: float = 0.0
+    """A frozen, cached trunk (``--pretrain.enabled``, ``--policy.freeze_image_encoder``): one dataset frame's
+    encoding by every camera, paid once per run (its first epoch fills the cache); 0 otherwise."""
+    pretrain_s: float = 0.0
+    """The encoder-pretraining stage's exploration and optimiser steps (0: none, or already on disk)."""
 
 
 def _median_time(fn: Any, reps: int = 3) -> float:
@@ -74,11 +79,13 @@ def measure(exp: Any) -> Pace:
     try:
         record_frame_s, demo_steps = _record_pace(exp)
         policy, env_cfg = _policy(exp)
-        train_step_s = _train_step_s(exp, policy)
+        train_step_s, encode_frame_s = _train_step_s(exp, policy)
         eval_frame_s, env_frame_s, episode_frames = _eval_pace(exp, policy, env_cfg)
+        pretrain_s = _pretrain_s(exp, record_frame_s)
     finally:
         torch.set_num_threads(threads)
-    return Pace(record_frame_s, demo_steps, train_step_s, eval_frame_s, env_frame_s, episode_frames)
+    return Pace(record_frame_s, demo_steps, train_step_s, eval_frame_s, env_frame_s, episode_frames,
+                encode_frame_s, pretrain_s)
 
 
 def _record_pace(exp: Any) -> tuple[float, dict[str, float]]:
@@ -135,10 +142,15 @@ def _batch(policy: Any, b: int, t: int | None) -> dict[str, Any]:
     return batch
 
 
-def _train_step_s(exp: Any, policy: Any) -> float:
+def _train_step_s(exp: Any, policy: Any) -> tuple[float, float]:
+    """(seconds per optimiser step, seconds to encode one frame by every camera once: a cached frozen trunk)."""
     import torch
 
-    batch = _batch(policy, exp.cfg.batch_size, len(policy.config.observation_delta_indices))
+    t = len(policy.config.observation_delta_indices)
+    batch = _batch(policy, exp.cfg.batch_size, t)
+    cache = policy.model.feature_cache
+    if cache is not None:  # steady state: the batch's frames are in the cache after the warm-up step
+        batch["index"] = torch.arange(exp.cfg.batch_size) * t + t - 1
     policy.train()
     optimizer = torch.optim.Adam(policy.parameters(), lr=1e-4)
 
@@ -148,7 +160,40 @@ def _train_step_s(exp: Any, policy: Any) -> float:
         optimizer.step()
         optimizer.zero_grad()
 
-    return _median_time(step)
+    step_s = _median_time(step)
+    if cache is None:
+        return step_s, 0.0
+    encoder = policy.model.image_encoder
+    frames = next(v for k, v in batch.items() if k in policy.model.image_keys).flatten(0, 1)
+    with torch.no_grad():
+        encode_s = _median_time(lambda: encoder.trunk(policy.model._frames_in(frames)))
+    return step_s, encode_s / frames.shape[0] * len(policy.model.image_keys)
+
+
+def _pretrain_s(exp: Any, record_frame_s: float) -> float:
+    """The encoder-pretraining stage: its exploration at the recorder's pace per frame and its optimiser steps,
+    one timed on random frames of the env's size."""
+    c = exp.cfg
+    if not c.pretrain.enabled or exp.encoder_weights().exists():
+        return 0.0
+    import torch
+
+    from lerobot_blindfold.experiments.pretrain import EncoderPretrainConfig, train_encoder
+
+    p = c.pretrain
+    side = c.env.image_size
+    n = 4 * p.batch_size  # a few batches' worth of random frames of two shapes
+    data = {"frames": np.random.default_rng(0).integers(0, 255, (n, 2, side, side, 3), dtype=np.uint8),
+            "labels": np.zeros((n, 6), np.float32), "shape": np.arange(n, dtype=np.int16) % 2,
+            "episode": np.arange(n, dtype=np.int32) // 4}
+    steps = 3
+    one = EncoderPretrainConfig(enabled=True, steps=steps, batch_size=p.batch_size, holdout=0.2)
+    t0 = time.perf_counter()
+    torch.manual_seed(0)
+    train_encoder(data, ["a", "b"], [90.0, 90.0], one, c.policy.image_downsample)
+    step_s = (time.perf_counter() - t0) / (steps + 1)  # the held-out pass counted as about one step
+    explore_frames = p.episodes_per_shape * (p.episode_steps + 1) * len(c.env.suite_tasks()[c.suites[0]])
+    return p.steps * step_s + explore_frames * record_frame_s
 
 
 def _eval_pace(exp: Any, policy: Any, env_cfg: Any) -> tuple[float, float, float]:
@@ -248,6 +293,12 @@ def forecast(exp: Any, jobs: list[Any], pace: Pace | None = None) -> Forecast:
             frames[arm.name] = episodes[arm.name] * pace.demo_steps.get(arm.name, 0.0)
         costs[("record", arm.name)] = frames[arm.name] * pace.record_frame_s
         steps[arm.name] = _train_steps(c, frames[arm.name], episodes[arm.name])
+    def run_frames(name: str) -> float:  # an arm's frames, each encoded once by a cached frozen trunk
+        if name in frames:
+            return frames[name]
+        arm = next(a for a in c.arm_specs if a.name == name)
+        return float(json.loads((exp.dataset_dir(arm) / "meta" / "info.json").read_text())["total_frames"])
+
     for job in jobs:
         if job.key[0] == "run":
             _, name, seed = job.key
@@ -257,7 +308,10 @@ def forecast(exp: Any, jobs: list[Any], pace: Pace | None = None) -> Forecast:
             evals = exp.out / "evals" / exp.dataset_dir(arm).name / f"seed{seed}"
             cached = len(list(evals.glob("*.json"))) if evals.is_dir() else 0
             costs[job.key] = (max(0, steps[name] - trained) * pace.train_step_s
-                              + max(0, c.eval_points - cached) * per_eval * pace.eval_frame_s)
+                              + max(0, c.eval_points - cached) * per_eval * pace.eval_frame_s
+                              + (run_frames(name) * pace.encode_frame_s if trained == 0 else 0.0))
+        elif job.key[0] == "pretrain":
+            costs[job.key] = pace.pretrain_s
         elif job.key[0] == "baseline":
             evals = exp.out / "evals" / job.key[1]
             todo = [s for s in c.seeds if not (evals / f"seed{s}.json").exists()]
