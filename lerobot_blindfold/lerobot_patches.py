@@ -5,8 +5,8 @@ still exists: a moved target gives a warning and leaves LeRobot as it is (never 
 
 - ``frame_table``: LeRobot 0.6.1 reads every training window frame by frame through ``datasets``' Python
   formatting (a deep copy of the features per column access, one PNG decode per frame): 11.7 ms per 8-step window
-  of 64x64 frames on one core, 43% of a maze-quick training step. Small image datasets (decoded size under
-  ``LEROBOT_BLINDFOLD_FRAME_TABLE_MB``, default 1024) are decoded once per process into tensors (frames kept as
+  of 64x64 frames on one core, 43% of a maze-quick training step. Image datasets whose decoded size is under
+  ``LEROBOT_BLINDFOLD_FRAME_TABLE_MB`` (default: a quarter of the memory available) are decoded once per process into tensors (frames kept as
   uint8) and windows are read by tensor indexing; every item is bit-identical to LeRobot's (tested). Larger,
   video, depth or non-tensor datasets keep LeRobot's path.
 - ``plugin_errors``: LeRobot's ``parser.wrap`` prints draccus's ``DecodingError`` as one ``error:`` line, but a
@@ -133,6 +133,21 @@ class _Column:
         return len(self.table)
 
 
+def default_frame_table_bytes() -> int:
+    """A quarter of the memory available now (``MemAvailable``; 1 GiB where it cannot be read): the paper's 20
+    demonstrations per level make blindfolded maze datasets of ~105k frames, 1.3 GB decoded, and read frame by
+    frame they spent 67% of each training step loading (a fixed 1 GiB budget left them on LeRobot's path). Two
+    workers side by side each take a quarter of what the other left."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024 // 4
+    except OSError:
+        pass
+    return 2**30
+
+
 def _frame_table() -> None:
     from lerobot.datasets.dataset_reader import DatasetReader
 
@@ -143,7 +158,8 @@ def _frame_table() -> None:
     def get_item(self: Any, idx: Any) -> dict:
         if not getattr(self, "_blindfold_table_tried", False):
             self._blindfold_table_tried = True
-            budget = int(float(os.environ.get("LEROBOT_BLINDFOLD_FRAME_TABLE_MB", "1024")) * 2**20)
+            setting = os.environ.get("LEROBOT_BLINDFOLD_FRAME_TABLE_MB")
+            budget = int(float(setting) * 2**20) if setting else default_frame_table_bytes()
             if self.hf_dataset is not None and not self._meta.video_keys and budget > 0:
                 table = FrameTable.build(self.hf_dataset, budget)
                 if table is not None:

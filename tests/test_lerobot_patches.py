@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 
 import pytest
 import torch
@@ -63,6 +64,22 @@ def test_frame_table_keeps_lerobots_path_over_budget(maze_root, monkeypatch) -> 
     monkeypatch.setenv("LEROBOT_BLINDFOLD_FRAME_TABLE_MB", "0")  # read when the dataset is first indexed
     ds[0]
     assert not isinstance(ds._ensure_reader().hf_dataset, FrameTable)
+
+
+@pytest.mark.parametrize(("available", "tabled"), [(1000, False), (2**40, True)])
+def test_without_a_setting_the_budget_is_a_share_of_the_memory_available(maze_root, monkeypatch, available,
+                                                                        tabled) -> None:
+    monkeypatch.delenv("LEROBOT_BLINDFOLD_FRAME_TABLE_MB", raising=False)
+    monkeypatch.setattr(lerobot_patches, "default_frame_table_bytes", lambda: available)
+    lerobot_patches.apply()
+    ds = LeRobotDataset("local/maze", root=maze_root)
+    ds[0]
+    assert isinstance(ds._ensure_reader().hf_dataset, FrameTable) == tabled
+    meminfo = Path("/proc/meminfo")
+    if meminfo.exists():  # a quarter of MemAvailable (it moves a little between the two reads)
+        kb = next(int(line.split()[1]) for line in meminfo.read_text().splitlines() if line.startswith("MemAvailable"))
+        monkeypatch.undo()
+        assert lerobot_patches.default_frame_table_bytes() == pytest.approx(kb * 1024 / 4, rel=0.05)
 
 
 def test_a_moved_target_warns_and_is_skipped(monkeypatch) -> None:
