@@ -31,7 +31,7 @@ from conftest import TINY_EXPERIMENT as TINY
 
 
 @pytest.mark.slow
-def test_tiny_experiment_end_to_end_and_resume(tiny_experiment) -> None:
+def test_tiny_experiment_end_to_end_and_resume(tiny_experiment, monkeypatch) -> None:
     out, results = tiny_experiment
     saved = json.loads((out / "results.json").read_text())
     assert saved["arms"].keys() == {"informed", "blindfolded"}
@@ -94,7 +94,13 @@ def test_tiny_experiment_end_to_end_and_resume(tiny_experiment) -> None:
     # Re-running reuses every recording, checkpoint and evaluation.
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.suffix in (".json", ".log", ".safetensors")
               and p.name != "results.json" and p.parent != out}
+    import lerobot_blindfold.experiments.run as run_module
+
+    reads = iter(["abc1234"])  # a commit made while it runs is not the code that ran
+    monkeypatch.setattr(run_module, "commit_text", lambda: next(reads, "def5678+changes"))
     again = run_experiment([*TINY, f"--output_dir={out}"])
+    assert again["provenance"]["commit"] == "abc1234"
+    monkeypatch.undo()
     assert json.loads(json.dumps(again["arms"]["blindfolded"]["final"])) == saved["arms"]["blindfolded"]["final"]
     changed = [p for p, t in stamps.items() if p.stat().st_mtime_ns != t]
     assert not changed, changed

@@ -67,11 +67,12 @@ def commit_text() -> str:
             return "unknown"
 
 
-def provenance(argv: list[str], wall_s: float, device: str) -> dict[str, Any]:
-    """What ``results.json`` records of its run: the commit, machine, device, command and wall time."""
+def provenance(argv: list[str], wall_s: float, device: str, commit: str | None = None) -> dict[str, Any]:
+    """What ``results.json`` records of its run: the commit (``commit``: read when the run started; else now),
+    machine, device, command and wall time."""
     import shlex
 
-    return {"commit": commit_text(), "machine": machine_text(), "device": device,
+    return {"commit": commit or commit_text(), "machine": machine_text(), "device": device,
             "command": shlex.join(["lerobot-blindfold-experiment", *argv]), "wall_s": round(wall_s, 1),
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")}
 

@@ -51,7 +51,7 @@ from lerobot_blindfold.experiments.launch import (
 )
 from lerobot_blindfold.experiments.presets import DEVICE_ORDER, parse_args, pipeline_check_note
 from lerobot_blindfold.experiments.pretrain import WEIGHTS, stage_key
-from lerobot_blindfold.experiments.results_page import provenance
+from lerobot_blindfold.experiments.results_page import commit_text, provenance
 from lerobot_blindfold.experiments.resume import (
     DRIVER_LOCK,
     AccumulatedTimings,
@@ -444,6 +444,7 @@ def run_experiment(argv: list[str] | None = None) -> dict[str, Any]:
     how = (f"the first of {DEVICE_ORDER} this machine has; --policy.device=... to choose"
            if getattr(cfg, "device_chosen_here", False) else "as --policy.device says")
     print(f"device: {cfg.policy.device} ({how})")
+    commit = commit_text()  # the code that runs: a commit made while it runs is not its
     t0 = time.perf_counter()
     try:
         with stop_on_signals():  # SIGINT, SIGTERM: every job stops now (launch.run_local), not when it is done
@@ -462,7 +463,7 @@ def run_experiment(argv: list[str] | None = None) -> dict[str, Any]:
     wall = time.perf_counter() - t0
     results["timings_s"]["wall_s"] = results["timings_s"].get("wall_s", 0.0) + wall  # over resumes, as jobs_s
     # where these numbers came from, for the results page (lerobot-blindfold-results add)
-    results["provenance"] = provenance(args, results["timings_s"]["wall_s"], cfg.policy.device)
+    results["provenance"] = provenance(args, results["timings_s"]["wall_s"], cfg.policy.device, commit)
     (Path(results["output_dir"]) / "results.json").write_text(json.dumps(results, indent=1))
     print(f"\nwall time {wall:.0f} s; outputs in {results['output_dir']}")
     if note:
