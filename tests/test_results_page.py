@@ -124,3 +124,33 @@ def test_this_machine_and_commit_are_named() -> None:
     assert results_page.commit_text()  # a short hash here (a git checkout), a version elsewhere
     assert results_page.wall_text(745) == "12 min 25 s" and results_page.wall_text(4045) == "1 h 7 min 25 s"
     assert results_page.parse_wall("12m25s") == 745 and results_page.parse_wall("745") == 745
+
+
+def test_the_scaling_rows_are_the_maze_runs_on_100_levels_by_data_size(tmp_path: Path) -> None:
+    import copy
+
+    from PIL import Image
+
+    from lerobot_blindfold.experiments.scaling import draw_scaling, render_scaling_block, scaling_rows
+
+    summaries = results_page.load_summaries(REPO)
+    rows = scaling_rows(summaries)
+    kept = {name for name, s in summaries.items() if s["results"]["config"]["env"]["type"] == "blindfold_maze"
+            and s["results"]["config"]["env"]["train_levels"] == "0:100"
+            and {"informed", "blindfolded"} <= s["results"]["arms"].keys()}
+    assert {r.name for r in rows} == kept and len(rows) >= 2
+    assert [r.per_level for r in rows if r.player == "optimal"] == sorted(r.per_level for r in rows
+                                                                          if r.player == "optimal")
+    for r in rows:  # each row is its summary's own comparison, not recomputed
+        stored = summaries[r.name]["results"]["unseen_comparisons"]["blindfolded - informed"]
+        assert r.versus_informed.diff == pytest.approx(stored["diff"])
+    # A maze run on other levels, or a heist run, is not a row.
+    other = copy.deepcopy(summaries[rows[0].name])
+    other["results"]["config"]["env"]["train_levels"] = "0:200"
+    assert scaling_rows({"other": other}) == []
+    table = render_scaling_block(summaries)
+    assert all(f"[{r.name}]" in table for r in rows) and "heist" not in table
+    png = draw_scaling(summaries, tmp_path / "scaling.png")
+    with Image.open(png) as im:
+        assert im.size[0] > 1000 and im.size[1] > 300
+    assert draw_scaling({}, tmp_path / "none.png") is None and not (tmp_path / "none.png").exists()

@@ -8,7 +8,9 @@
 without the run's paths, plus where they came from (``provenance``: the commit, the machine, the device, the
 command, the wall time; an experiment records its own, older runs take them as flags). ``render`` writes
 ``docs/results.md``, one section per summary with the experiment's own report (``report.markdown``), and fills
-every ``<!-- results:NAME -->`` ... ``<!-- /results -->`` block of the README and the docs with NAME's short table.
+every ``<!-- results:NAME -->`` ... ``<!-- /results -->`` block of the README and the docs with NAME's short table
+(``<!-- results:scaling -->``: the maze runs by demonstrations per level, ``scaling.py``, which also draws
+``docs/results/scaling.png``).
 Nothing on the page is typed by hand, so no number on it can drift from its run (tests/test_results_page.py
 checks that the committed page is what ``render`` writes, and that each stored comparison is the one its stored
 episodes give).
@@ -27,6 +29,8 @@ import subprocess
 import sys
 from pathlib import Path
 from typing import Any
+
+from lerobot_blindfold.experiments.scaling import FIGURE, SCALING_BLOCK, draw_scaling, render_scaling_block
 
 REPO = Path(__file__).resolve().parents[2]
 SUMMARIES = Path("docs/results")
@@ -196,9 +200,12 @@ def render_block(name: str, summary: dict[str, Any]) -> str:
 def _fill_blocks(text: str, summaries: dict[str, dict[str, Any]], where: Path) -> str:
     def fill(m: re.Match) -> str:
         name = m["name"]
-        if name not in summaries:
+        if name == SCALING_BLOCK:  # the kept maze runs by demonstrations per level (scaling.py)
+            body = render_scaling_block(summaries)
+        elif name not in summaries:
             raise ValueError(f"{where}: <!-- results:{name} --> names no summary; choose one of {list(summaries)}")
-        body = render_block(name, summaries[name])
+        else:
+            body = render_block(name, summaries[name])
         if where.parent.name == "docs":  # a docs page links its summaries relative to docs/
             body = body.replace("](docs/results/", "](results/")
         return m.group(1) + body + m.group(4)
@@ -263,6 +270,9 @@ def main(argv: list[str] | None = None) -> int:
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_text(pages[p])
         print(f"wrote {p.relative_to(args.repo)}")
+    figure = draw_scaling(load_summaries(args.repo), args.repo / FIGURE)
+    if figure is not None:
+        print(f"drew {figure.relative_to(args.repo)}")
     return 0
 
 
