@@ -114,3 +114,10 @@ def test_a_free_local_worker_takes_the_costliest_ready_job(tmp_path) -> None:
     results = run_local(SimpleNamespace(parallel=1), tmp_path, jobs, progress)
     assert started == ["record", "long-0", "mid-0", "short-0", "short-1", "baseline"]  # ties: the listed order
     assert set(results) == {j.key for j in jobs}
+    # A ready job that others wait on (informed-ext's recording, after the first two) goes before any training.
+    started.clear()
+    jobs = [Job(("record",), work, ("record",)), Job(("record-ext",), work, ("record-ext",), after=(("record",),))]
+    jobs += [Job((n,), work, (n,), after=(("record",),), cost=steps) for n in ("long-0", "mid-0")]
+    jobs += [Job(("short-ext",), work, ("short-ext",), after=(("record-ext",),), cost=steps)]
+    run_local(SimpleNamespace(parallel=1), tmp_path, jobs, progress)
+    assert started == ["record", "record-ext", "long-0", "mid-0", "short-ext"]

@@ -267,8 +267,9 @@ class Job:
 
 def run_local(cfg: LaunchSettings, out: Path, jobs: list[Job], progress: JobProgress) -> dict[tuple, Any]:
     """Run ``jobs`` in dependency order on ``cfg.parallel`` threads, each driving single-threaded children. A
-    free worker takes the costliest ready job (longest first: with --epochs a blindfolded run has ~3x the steps of
-    an informed one, and started last it would run alone while the other workers idle). A KeyboardInterrupt (the
+    free worker takes a ready job that others wait on first (informed-ext's recording: behind the trainings it
+    left its 5 runs to the end of maze-table8), then the costliest (longest first: with --epochs a blindfolded run
+    has ~3x the steps of an informed one, and started last it would run alone while the other workers idle). A KeyboardInterrupt (the
     driver's SIGINT or SIGTERM) stops the running jobs (``stop_jobs``) instead of waiting for them."""
     results: dict[tuple, Any] = {}
     waiting = list(jobs)
@@ -278,7 +279,8 @@ def run_local(cfg: LaunchSettings, out: Path, jobs: list[Job], progress: JobProg
     try:
         while waiting or running:
             ready = [j for j in waiting if all(k in results for k in j.after)]
-            ready.sort(key=lambda j: -j.expected_cost(cfg, results))  # stable: ties keep the listed order
+            needed = {k for j in waiting for k in j.after}  # a job others wait on (a recording) goes first
+            ready.sort(key=lambda j: (j.key not in needed, -j.expected_cost(cfg, results)))  # stable: ties listed
             for job in ready[: max(0, cfg.parallel - len(running))]:
                 waiting.remove(job)
                 running[pool.submit(_interruptible, job.fn, cfg, *job.args, *(results[k] for k in job.after))] = job
