@@ -10,7 +10,7 @@ import pytest
 
 import lerobot_blindfold.envs.peg_config as peg_config
 from lerobot_blindfold.envs.configs import BlindfoldPegEnv
-from lerobot_blindfold.experiments.config import encode_config
+from lerobot_blindfold.experiments.config import encode_config, encode_env
 from lerobot_blindfold.experiments.pretrain import EncoderPretrainConfig, check_shapes, run_stage, stage_key
 from lerobot_blindfold.experiments.resume import check_resume
 from lerobot_blindfold.experiments.run import Experiment, parse_args
@@ -38,7 +38,7 @@ def explorer_calls(monkeypatch) -> list[tuple]:
 
 
 def test_the_frames_are_of_training_shapes_with_the_simulators_labels(tmp_path, explorer_calls) -> None:
-    weights = run_stage(tmp_path, _env(), TINY, downsample=2)
+    weights = run_stage(tmp_path, _env(), TINY, downsample=2, env_json=encode_env(_env()))
     data = np.load(weights.parent / "frames.npz")
     assert list(data["shape_names"]) == ["square", "star"] and set(data["shape"].tolist()) == {0, 1}
     assert data["frames"].shape[1:] == (2, 16, 16, 3) and data["frames"].dtype == np.uint8
@@ -57,13 +57,14 @@ def test_the_frames_are_of_training_shapes_with_the_simulators_labels(tmp_path, 
 
 
 def test_a_rerun_reuses_the_encoder_and_a_changed_setting_rebuilds_it(tmp_path, explorer_calls) -> None:
-    first = run_stage(tmp_path, _env(), TINY, downsample=2)
+    first = run_stage(tmp_path, _env(), TINY, downsample=2, env_json=encode_env(_env()))
     stamp = first.stat().st_mtime_ns
-    assert run_stage(tmp_path, _env(), TINY, downsample=2) == first and len(explorer_calls) == 1
+    again = run_stage(tmp_path, _env(), TINY, downsample=2, env_json=encode_env(_env()))
+    assert again == first and len(explorer_calls) == 1
     assert first.stat().st_mtime_ns == stamp  # not rewritten
     for changed, env, downsample in ((EncoderPretrainConfig(**{**TINY.__dict__, "steps": 3}), _env(), 2),
                                      (TINY, _env(clearance_mm=0.5), 2), (TINY, _env(), 1)):
-        other = run_stage(tmp_path, env, changed, downsample)
+        other = run_stage(tmp_path, env, changed, downsample, env_json=encode_env(env))
         assert other != first and other.exists()
     assert len(explorer_calls) == 4  # each changed setting explored anew (a new key, a new folder)
     assert first.exists()  # and the old encoder is left as it was
@@ -71,8 +72,6 @@ def test_a_rerun_reuses_the_encoder_and_a_changed_setting_rebuilds_it(tmp_path, 
 
 def test_a_planted_frame_of_an_unseen_shape_is_refused(tmp_path) -> None:
     env = _env()
-    from lerobot_blindfold.experiments.config import encode_env
-
     folder = tmp_path / stage_key(TINY, encode_env(env), 2)
     folder.mkdir(parents=True)
     frames = np.zeros((4, 2, 16, 16, 3), np.uint8)
@@ -81,7 +80,7 @@ def test_a_planted_frame_of_an_unseen_shape_is_refused(tmp_path) -> None:
              episode=np.arange(4, dtype=np.int32), shape_names=np.array(["square", "star", "circle"]),
              period_deg=np.array([90.0, 72.0, np.nan]))
     with pytest.raises(ValueError, match=r"outside the training suite \['square', 'star'\]: \{'circle': 1\}"):
-        run_stage(tmp_path, env, TINY, downsample=2)
+        run_stage(tmp_path, env, TINY, downsample=2, env_json=encode_env(env))
     assert not (folder / "resnet10.safetensors").exists()  # nothing trained on it
     with pytest.raises(ValueError, match=r"unnamed shape indices"):  # an index past the names is refused too
         check_shapes(["square"], np.array([0, 1]), ("square",))

@@ -170,18 +170,17 @@ def train_encoder(data: dict[str, np.ndarray], shape_names: list[str], periods: 
     return {k: v.detach().clone().contiguous() for k, v in trunk.state_dict().items()}, fit
 
 
-def run_stage(out: Path, env_cfg: Any, cfg: EncoderPretrainConfig, downsample: int) -> Path:
-    """The stage: ``<out>/<key>/resnet10.safetensors``, made unless it is already there (see the module doc)."""
+def run_stage(out: Path, env_cfg: Any, cfg: EncoderPretrainConfig, downsample: int, env_json: dict[str, Any]) -> Path:
+    """The stage: ``<out>/<key>/resnet10.safetensors``, made unless it is already there (see the module doc).
+    ``env_json``: the env config as the experiment saves it (``config.encode_env``), part of the key."""
     from safetensors.torch import save_file
     from tqdm import tqdm
-
-    from lerobot_blindfold.experiments.config import encode_env
 
     facts = env_cfg.facts
     if not facts.pretrain_frames:
         raise ValueError(f"--pretrain.enabled=true needs a game with an explorer (GameFacts.pretrain_frames); "
                          f"--env.type={env_cfg.type} has none")
-    key = stage_key(cfg, encode_env(env_cfg), downsample)
+    key = stage_key(cfg, env_json, downsample)
     folder = out / key
     weights, meta = folder / WEIGHTS, folder / "encoder.json"
     if meta.exists() and weights.exists() and json.loads(meta.read_text()).get("key") == key:
@@ -228,10 +227,11 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     if args.env_module:
         importlib.import_module(args.env_module)
-    fields = json.loads(args.env_json)
+    env_json = json.loads(args.env_json)
+    fields = dict(env_json)
     env_cfg = EnvConfig.get_choice_class(fields.pop("type"))(**fields)
     weights = run_stage(Path(args.out), env_cfg, EncoderPretrainConfig(**json.loads(args.pretrain_json)),
-                        args.downsample)
+                        args.downsample, env_json)
     print(f"encoder: {weights}")
 
 

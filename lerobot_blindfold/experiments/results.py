@@ -45,6 +45,11 @@ class Comparison:
     n: tuple[int, int]
     above: bool | None = None  # against the best baseline: significantly above it (p < 0.05)?
 
+    def short(self, unit: str) -> str:
+        """One table cell: ``+1.94 points (CI +0.95..+2.94, p 0.00018)``, with the verdict against a baseline."""
+        verdict = "" if self.above is None else " (above)" if self.above else " (**not above**)"
+        return f"{self.diff:+.2f} {unit} (CI {self.ci95[0]:+.2f}..{self.ci95[1]:+.2f}, p {self.p_value:.2g}){verdict}"
+
 
 @dataclass
 class ArmResult:

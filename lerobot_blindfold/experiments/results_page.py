@@ -146,11 +146,6 @@ def _where(name: str, summary: dict[str, Any]) -> str:
             f"{wall_text(p['wall_s'])}{note} ([summary](results/{name}.json))")
 
 
-def _diff(c: Any, unit: str) -> str:
-    verdict = "" if c.above is None else " (above)" if c.above else " (**not above**)"
-    return f"{c.diff:+.2f} {unit} (CI {c.ci95[0]:+.2f}..{c.ci95[1]:+.2f}, p {c.p_value:.2g}){verdict}"
-
-
 def render_page(summaries: dict[str, dict[str, Any]]) -> str:
     from lerobot_blindfold.experiments.report import markdown
 
@@ -163,7 +158,7 @@ def render_page(summaries: dict[str, dict[str, Any]]) -> str:
               "| --- | --- | ---: | ---: | --- |"]
     for name, s in summaries.items():
         r = results_of(s)
-        rows = [(arm, a.final, next((_diff(c, r.score.unit) for k, c in r.unseen_vs_best_baseline.items()
+        rows = [(arm, a.final, next((c.short(r.score.unit) for k, c in r.unseen_vs_best_baseline.items()
                                      if k.startswith(f"{arm} - ")), "")) for arm, a in r.arms.items()]
         if r.best_baseline:
             rows.append((f"{r.best_baseline} (best baseline)", r.baselines[r.best_baseline].final, ""))
@@ -184,8 +179,8 @@ def render_block(name: str, summary: dict[str, Any]) -> str:
     lines = [f"| arm | {train.replace('_', ' ')} | {unseen.replace('_', ' ')} | unseen vs informed | "
              f"unseen vs best baseline ({r.best_baseline}) |", "| --- | ---: | ---: | --- | --- |"]
     for arm, a in r.arms.items():
-        vs_inf = next((_diff(c, unit) for k, c in r.unseen_comparisons.items() if k == f"{arm} - informed"), "")
-        vs_base = next((_diff(c, unit) for k, c in r.unseen_vs_best_baseline.items() if k.startswith(f"{arm} - ")),
+        vs_inf = next((c.short(unit) for k, c in r.unseen_comparisons.items() if k == f"{arm} - informed"), "")
+        vs_base = next((c.short(unit) for k, c in r.unseen_vs_best_baseline.items() if k.startswith(f"{arm} - ")),
                        "")
         lines.append(f"| {arm} | {a.final[train][0]:.2f} ± {a.final[train][1]:.2f} | "
                      f"{a.final[unseen][0]:.2f} ± {a.final[unseen][1]:.2f} | {vs_inf} | {vs_base} |")

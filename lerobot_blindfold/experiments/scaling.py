@@ -31,11 +31,11 @@ class Row:
 
 def scaling_rows(summaries: dict[str, dict[str, Any]]) -> list[Row]:
     """The rows, by player then demonstrations per level (then name)."""
-    from lerobot_blindfold.experiments.results_page import results_of
+    from lerobot_blindfold.experiments.results import Results
 
     rows = []
     for name, summary in summaries.items():
-        r = results_of(summary)
+        r = Results.from_json(summary["results"])
         cfg = r.config
         env = cfg.get("env", {})
         if env.get("type") != "blindfold_maze" or env.get("train_levels") != "0:100":
@@ -57,14 +57,12 @@ def _rose(scores: list[float]) -> str:
 
 
 def render_scaling_block(summaries: dict[str, dict[str, Any]]) -> str:
-    from lerobot_blindfold.experiments.results_page import _diff
-
     rows = scaling_rows(summaries)
     lines = ["| experts | per level | seeds | blindfolded - informed, unseen | blindfolded - best baseline, unseen | "
              "blindfolded unseen over checkpoints | run |", "| --- | ---: | ---: | --- | --- | --- | --- |"]
     for row in rows:
-        lines.append(f"| {row.player} | {row.per_level} | {row.seeds} | {_diff(row.versus_informed, 'points')} | "
-                     f"{row.baseline}: {_diff(row.versus_baseline, 'points')} | "
+        lines.append(f"| {row.player} | {row.per_level} | {row.seeds} | {row.versus_informed.short('points')} | "
+                     f"{row.baseline}: {row.versus_baseline.short('points')} | "
                      f"{_rose(row.unseen_curves['blindfolded'][1])} | [{row.name}](docs/results/{row.name}.json) |")
     lines += ["", "Maze, 100 training levels, unseen levels 1000 on; written by `lerobot-blindfold-results render` from "
               "the kept summaries ([figure](docs/results/scaling.png))."]
