@@ -281,11 +281,16 @@ def epochs_to_steps(epochs: float, samples: int, batch_size: int) -> int:
     return max(1, math.ceil(epochs * samples / batch_size))
 
 
+def dataset_frames(dataset: Path) -> int:
+    """Frames in a recorded LeRobotDataset (its ``meta/info.json``)."""
+    return json.loads((dataset / "meta" / "info.json").read_text())["total_frames"]
+
+
 def samples_per_epoch(dataset: Path, policy: BlindfoldedBCConfig) -> int:
     """Batch rows in one pass over a dataset: one window per frame (LeRobot's sampler), or, for
     ``train_memory="episode"``, one chunk per `history` frames of each episode (``episode_sampler``)."""
     if policy.train_memory != "episode":
-        return json.loads((dataset / "meta" / "info.json").read_text())["total_frames"]
+        return dataset_frames(dataset)
     import pyarrow.parquet as pq
 
     from lerobot_blindfold.policies.blindfolded_bc.episode_sampler import chunks_per_episode

@@ -294,10 +294,12 @@ def forecast(exp: Any, jobs: list[Any], pace: Pace | None = None) -> Forecast:
         costs[("record", arm.name)] = frames[arm.name] * pace.record_frame_s
         steps[arm.name] = _train_steps(c, frames[arm.name], episodes[arm.name])
     def run_frames(name: str) -> float:  # an arm's frames, each encoded once by a cached frozen trunk
+        from lerobot_blindfold.experiments.config import dataset_frames
+
         if name in frames:
             return frames[name]
         arm = next(a for a in c.arm_specs if a.name == name)
-        return float(json.loads((exp.dataset_dir(arm) / "meta" / "info.json").read_text())["total_frames"])
+        return float(dataset_frames(exp.dataset_dir(arm)))
 
     for job in jobs:
         if job.key[0] == "run":

@@ -11,7 +11,13 @@ from typing import Any
 import draccus
 import numpy as np
 
-from lerobot_blindfold.experiments.config import ExperimentConfig, encode_config, env_from_config, samples_per_epoch
+from lerobot_blindfold.experiments.config import (
+    ExperimentConfig,
+    dataset_frames,
+    encode_config,
+    env_from_config,
+    samples_per_epoch,
+)
 from lerobot_blindfold.experiments.presets import PAPER_SCORES, pipeline_check_note
 from lerobot_blindfold.experiments.results import (
     ArmResult,
@@ -111,7 +117,7 @@ def _arm_result(cfg: ExperimentConfig, arm: Any, out: Path, root: Path, runs: di
     suites, train_suite = cfg.suites, cfg.suites[0]
     all_steps = sorted({s for per_seed in runs.values() for s in per_seed})
     demos = dataset_metrics(root)
-    frames = json.loads((root / "meta" / "info.json").read_text())["total_frames"]
+    frames = dataset_frames(root)
     curves = {}
     for suite in suites:  # mean and std over the seeds that saved each step
         stats = [_mean_std([kind.read(runs[sd][s][suite]) for sd in runs if s in runs[sd]]) for s in all_steps]

@@ -33,6 +33,7 @@ from lerobot_blindfold.envs.facts import ScoreKind
 from lerobot_blindfold.experiments.config import (
     ArmConfig,
     ExperimentConfig,
+    dataset_frames,
     encode_config,
     encode_env,
     epochs_to_steps,
@@ -104,8 +105,7 @@ class Experiment:
 
     def _extended_episodes(self, blindfolded: Path, informed: Path) -> int:
         """Demonstrations per level for informed-ext: enough to reach the blindfolded arm's total steps."""
-        blind = json.loads((blindfolded / "meta" / "info.json").read_text())["total_frames"]
-        inf = json.loads((informed / "meta" / "info.json").read_text())["total_frames"]
+        blind, inf = dataset_frames(blindfolded), dataset_frames(informed)
         return max(1, math.ceil(self.cfg.episodes_per_level * blind / max(1, inf)))
 
     # -- 2. the encoder (--pretrain.enabled) and training -------------------------------------------

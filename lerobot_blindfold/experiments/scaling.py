@@ -26,7 +26,7 @@ class Row:
     versus_informed: Any  # Comparison: blindfolded - informed, unseen levels
     versus_baseline: Any  # Comparison: blindfolded - the best baseline, unseen levels
     baseline: str
-    unseen_curves: dict[str, tuple[list[float], list[float]]]  # arm -> (epochs, mean unseen score per checkpoint)
+    blindfolded_unseen: tuple[list[float], list[float]]  # (epochs, mean unseen score per checkpoint)
 
 
 def scaling_rows(summaries: dict[str, dict[str, Any]]) -> list[Row]:
@@ -42,11 +42,11 @@ def scaling_rows(summaries: dict[str, dict[str, Any]]) -> list[Row]:
             continue
         if not {"informed", "blindfolded"} <= r.arms.keys() or not r.best_baseline:
             continue
-        curves = {arm: (r.arms[arm].curve_epochs, r.arms[arm].curves[r.unseen_suite].mean)
-                  for arm in ("informed", "blindfolded")}
+        blind = r.arms["blindfolded"]
         rows.append(Row(name, cfg.get("expert_player", "optimal"), int(cfg["episodes_per_level"]), len(cfg["seeds"]),
                         r.unseen_comparisons["blindfolded - informed"],
-                        r.unseen_vs_best_baseline[f"blindfolded - {r.best_baseline}"], r.best_baseline, curves))
+                        r.unseen_vs_best_baseline[f"blindfolded - {r.best_baseline}"], r.best_baseline,
+                        (blind.curve_epochs, blind.curves[r.unseen_suite].mean)))
     return sorted(rows, key=lambda row: (row.player != "optimal", row.player, row.per_level, row.name))
 
 
@@ -63,7 +63,7 @@ def render_scaling_block(summaries: dict[str, dict[str, Any]]) -> str:
     for row in rows:
         lines.append(f"| {row.player} | {row.per_level} | {row.seeds} | {row.versus_informed.short('points')} | "
                      f"{row.baseline}: {row.versus_baseline.short('points')} | "
-                     f"{_rose(row.unseen_curves['blindfolded'][1])} | [{row.name}](docs/results/{row.name}.json) |")
+                     f"{_rose(row.blindfolded_unseen[1])} | [{row.name}](docs/results/{row.name}.json) |")
     lines += ["", "Maze, 100 training levels, unseen levels 1000 on; written by `lerobot-blindfold-results render` from "
               "the kept summaries ([figure](docs/results/scaling.png))."]
     return "\n".join(lines) + "\n"
@@ -98,7 +98,7 @@ def draw_scaling(summaries: dict[str, dict[str, Any]], path: Path) -> Path | Non
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     for r in rows:
-        epochs, scores = r.unseen_curves["blindfolded"]
+        epochs, scores = r.blindfolded_unseen
         axes[2].plot(epochs, scores, marker="o", label=f"{r.player}, {r.per_level} per level")
     axes[2].set(xlabel="epoch", ylabel="score on unseen levels", title="the blindfolded clone over its checkpoints")
     axes[2].legend(fontsize=8)
