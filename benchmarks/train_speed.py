@@ -100,7 +100,7 @@ def count_macs(policy: Any, batch: dict[str, Any]) -> tuple[float, float]:
 
 
 def measure(name: str, root: Path, args: argparse.Namespace, workers: int, layout: str = "nhwc",
-            table: str = "on") -> dict[str, Any]:
+            table: str = "on", precision: str = "fp32") -> dict[str, Any]:
     from lerobot.configs.default import DatasetConfig
     from lerobot.configs.train import TrainPipelineConfig
     from lerobot.datasets.factory import make_dataset
@@ -151,12 +151,17 @@ def measure(name: str, root: Path, args: argparse.Namespace, workers: int, layou
         return pre(batch)
 
     fwd_macs, step_macs = count_macs(policy, next_batch())
+
+    def autocast() -> Any:  # lerobot-train's --policy.use_amp=true: accelerate's autocast, bf16 on a CPU
+        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16")
+
     data_s, update_s = [], []
     for step in range(cfg.steps):
         t0 = time.perf_counter()
         batch = next_batch()
         t1 = time.perf_counter()
-        loss, _ = policy.forward(batch)
+        with autocast():
+            loss, _ = policy.forward(batch)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.optimizer.grad_clip_norm)
         optimizer.step()
@@ -165,7 +170,7 @@ def measure(name: str, root: Path, args: argparse.Namespace, workers: int, layou
         if step >= args.warmup:
             data_s.append(t1 - t0)
             update_s.append(t2 - t1)
-        print(f"  {name} {layout} table={table} workers={workers} step {step}: data {t1 - t0:.3f}s update {t2 - t1:.3f}s", flush=True)
+        print(f"  {name} {layout} table={table} {precision} workers={workers} step {step}: data {t1 - t0:.3f}s update {t2 - t1:.3f}s", flush=True)
     del batches, loader  # stop the workers before the next run
     data, update = sum(data_s), sum(update_s)
     frames = args.batch * (args.history if name == "bc" else 1)
@@ -173,6 +178,7 @@ def measure(name: str, root: Path, args: argparse.Namespace, workers: int, layou
         "policy": "blindfolded_bc" if name == "bc" else "act",
         "layout": layout if name == "bc" else "-",
         "frame_table": table,
+        "precision": precision,
         "workers": workers,
         "frames_per_s": round(frames * len(data_s) / (data + update), 1),
         "params_M": round(sum(p.numel() for p in policy.parameters()) / 1e6, 2),
@@ -201,6 +207,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
                         help="blindfolded_bc image layouts to compare (nchw: channels_last=false, the old path)")
     parser.add_argument("--frame-table", nargs="+", default=["on"], choices=["on", "off"],
                         help="the frame-table patch (lerobot_patches; off: LeRobot's per-frame reads, the old path)")
+    parser.add_argument("--precision", nargs="+", default=["fp32"], choices=["fp32", "bf16"],
+                        help="bf16: forward under CPU autocast, as lerobot-train's --policy.use_amp=true")
     parser.add_argument("--reference-python", type=Path, default=None,
                         help="also measure another checkout (e.g. the parent commit's .venv/bin/python) in this run")
     parser.add_argument("--label", default="this checkout", help=argparse.SUPPRESS)
@@ -239,7 +247,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
 
         out = Path(tempfile.mkdtemp()) / "reference.json"
         same = [a for a in (argv if argv is not None else sys.argv[1:])]
-        skip = {"--reference-python", "--layouts", "--frame-table", "--json"}
+        skip = {"--reference-python", "--layouts", "--frame-table", "--json", "--precision"}
         keep, i = [], 0
         while i < len(same):
             if same[i].split("=")[0] in skip:
@@ -252,8 +260,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         subprocess.run([str(args.reference_python), __file__, *keep, "--layouts", "nchw", "--frame-table", "off",
                         "--json", str(out), "--label", "reference", "--data-dir", str(args.data_dir)], check=True)
         rows += json.loads(out.read_text())
-    rows += [measure(name, args.data_dir, args, w, layout, table) for name in args.policies for w in args.workers
-             for table in args.frame_table for layout in (args.layouts if name == "bc" else ["-"])]
+    rows += [measure(name, args.data_dir, args, w, layout, table, precision) for name in args.policies
+             for w in args.workers for table in args.frame_table for precision in args.precision
+             for layout in (args.layouts if name == "bc" else ["-"])]
     # Best of many: this VM's matmul timings vary by ~40% between bursts (best of 6 read 27-43 GMAC/s on one core).
     peak_one = matmul_peak_gmacs(1)
     peak_all = peak_one if len(cores) == 1 else matmul_peak_gmacs(len(cores))
@@ -261,7 +270,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         row.setdefault("code", args.label)
         if "achieved_GMAC_s" in row:  # a reference checkout older than the counter has none
             row["of_peak"] = f"{row['achieved_GMAC_s'] / peak_all:.1%}"
-    header = ("code", "policy", "layout", "frame_table", "workers", "params_M", "frames_per_step", "frames_per_s", "samples_per_s",
+    header = ("code", "policy", "layout", "frame_table", "precision", "workers", "params_M", "frames_per_step", "frames_per_s", "samples_per_s",
               "step_s", "data_wait_share", "fwd_MMAC_per_frame", "step_GMAC", "achieved_GMAC_s", "of_peak")
     print("\n| " + " | ".join(header) + " |\n|" + "---|" * len(header))
     for row in rows:
