@@ -46,8 +46,9 @@ def measure(shape: str, kind: str, episodes: int, max_steps: int, image_size: in
     wall = time.perf_counter() - t0
     m = dataset_metrics(root)
     steps = np.array([r["steps"] for r in m["per_episode"]], dtype=float)
-    return {"steps": (steps.mean(), steps.std() / np.sqrt(len(steps)), steps.std()), "success": m["success"],
-            "coverage": m["summary"]["coverage"][0], "entropy": m["summary"]["entropy"][0], "wall": wall}
+    return {"steps": steps.mean(), "steps_se": steps.std() / np.sqrt(len(steps)), "steps_std": steps.std(),
+            "success": m["success"], "coverage": m["summary"]["coverage"][0], "entropy": m["summary"]["entropy"][0],
+            "wall": wall}
 
 
 def main() -> None:
@@ -72,25 +73,21 @@ def main() -> None:
     print("| shape | expert | steps (+- s.e.; std) | paper steps | success | yaw coverage | paper | "
           "entropy (bits) | paper | record s |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-    means: dict[str, dict[str, list[float]]] = {k: {"steps": [], "coverage": [], "entropy": []} for k in EXPERTS}
     for shape, kind in jobs:
-        r, i = rows[(shape, kind)], TRAIN_SHAPES.index(shape)
-        paper = PAPER[kind]
-        for key in means[kind]:
-            means[kind][key].append(r[key][0] if key == "steps" else r[key])
-        print(f"| {shape} | {kind} | {r['steps'][0]:.1f} ± {r['steps'][1]:.1f}; {r['steps'][2]:.1f} | "
+        r, i, paper = rows[(shape, kind)], TRAIN_SHAPES.index(shape), PAPER[kind]
+        print(f"| {shape} | {kind} | {r['steps']:.1f} ± {r['steps_se']:.1f}; {r['steps_std']:.1f} | "
               f"{paper['steps'][i]:.1f} | {r['success']:.0%} | {r['coverage']:.3f} | {paper['coverage'][i]:.3f} | "
               f"{r['entropy']:.2f} | {paper['entropy'][i]:.2f} | {r['wall']:.0f} |")
     idx = [TRAIN_SHAPES.index(s) for s in args.shapes]
+    keys = ("steps", "coverage", "entropy")
+    ours = {kind: {k: np.mean([rows[(s, kind)][k] for s in args.shapes]) for k in keys} for kind in EXPERTS}
+    paper = {kind: {k: np.mean([PAPER[kind][k][i] for i in idx]) for k in keys} for kind in EXPERTS}
     for kind in EXPERTS:
-        paper = {key: np.mean([PAPER[kind][key][i] for i in idx]) for key in means[kind]}
-        m = {key: np.mean(v) for key, v in means[kind].items()}
-        print(f"| **mean** | {kind} | {m['steps']:.1f} | {paper['steps']:.1f} | | {m['coverage']:.3f} | "
-              f"{paper['coverage']:.3f} | {m['entropy']:.2f} | {paper['entropy']:.2f} | |")
-    ours = np.mean(means["blindfolded"]["steps"]) / np.mean(means["informed"]["steps"])
-    paper_ratio = (np.mean([PAPER["blindfolded"]["steps"][i] for i in idx])
-                   / np.mean([PAPER["informed"]["steps"][i] for i in idx]))
-    print(f"\nblindfolded / informed steps: ours {ours:.2f}, the paper's people {paper_ratio:.2f}")
+        m, p = ours[kind], paper[kind]
+        print(f"| **mean** | {kind} | {m['steps']:.1f} | {p['steps']:.1f} | | {m['coverage']:.3f} | "
+              f"{p['coverage']:.3f} | {m['entropy']:.2f} | {p['entropy']:.2f} | |")
+    ratio = {name: t["blindfolded"]["steps"] / t["informed"]["steps"] for name, t in (("ours", ours), ("paper", paper))}
+    print(f"\nblindfolded / informed steps: ours {ratio['ours']:.2f}, the paper's people {ratio['paper']:.2f}")
 
 
 if __name__ == "__main__":
